@@ -1,0 +1,426 @@
+"""Spring networks, the active ladder, its dynamical matrix and its normal modes.
+
+A :class:`SpringNetwork` is any central-force network: free nodes at reference positions, clamped
+anchors, and bonds (pairs of node or anchor indices) with a rest length and a stiffness. The
+dynamical matrix of the prestressed network and its normal modes are what both the tracker (mode
+projections of measured polarities) and the simulator (the elastic force ``-M u``) use.
+
+Conventions (see DESIGN.md): the state vector is laid out node by node, ``x`` of node ``i`` at
+index ``2 i`` and ``y`` at ``2 i + 1``; stiffness is in units of ``k``, so that ``omega^2`` is in
+units of ``k / gamma`` (overdamped dynamics).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .errors import LatticeError, ParameterError
+
+__all__ = [
+    "SpringNetwork",
+    "Ladder",
+    "NormalModes",
+    "FloppyModeWarning",
+    "dynamical_matrix",
+    "normal_modes",
+    "ladder_mode_closed_form",
+]
+
+#: Eigenvalues below this (in units of k) count as zero (floppy) modes.
+ZERO_MODE_TOL = 1e-10
+#: Relative tolerance under which two eigenvalues are treated as degenerate.
+DEGENERACY_RTOL = 1e-8
+#: Above this many degrees of freedom, ``normal_modes(k=...)`` uses a sparse eigensolver.
+DENSE_MAX_DOF = 400
+
+
+class FloppyModeWarning(UserWarning):
+    """The network has zero-frequency (floppy) modes: it is not mechanically stable."""
+
+
+@dataclass(frozen=True, eq=False)
+class SpringNetwork:
+    """A central-force spring network with free nodes and clamped anchors.
+
+    Parameters
+    ----------
+    positions : (N, 2) float array
+        Reference positions of the free nodes (the mechanical equilibrium), any length unit.
+        Image convention: ``x`` to the right, ``y`` down.
+    bonds : (B, 2) int array
+        End points of each bond. An index ``i < N`` is free node ``i``; ``N + a`` is anchor ``a``.
+    rest_lengths : (B,) float array
+        Rest length ``l0`` of each bond, same unit as ``positions``.
+    stiffness : (B,) float array
+        Spring constant of each bond in units of ``k``.
+    anchors : (A, 2) float array
+        Positions of the clamped anchors.
+    shape : (int, int) or None
+        ``(W, L)`` when the free nodes form a W x L lattice in row-major order, else ``None``.
+    spacing : float
+        Lattice spacing (same unit as ``positions``), when the network is a lattice.
+    prestretch : float
+        ``alpha = l_eq / l0`` of the stretched bonds, when meaningful.
+    """
+
+    positions: np.ndarray
+    bonds: np.ndarray
+    rest_lengths: np.ndarray
+    stiffness: np.ndarray
+    anchors: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    shape: tuple[int, int] | None = None
+    spacing: float = 1.0
+    prestretch: float = 1.0
+
+    def __post_init__(self):
+        positions = np.asarray(self.positions, dtype=float)
+        anchors = np.asarray(self.anchors, dtype=float).reshape(-1, 2)
+        bonds = np.asarray(self.bonds, dtype=np.int64).reshape(-1, 2)
+        rest = np.asarray(self.rest_lengths, dtype=float).reshape(-1)
+        stiff = np.asarray(self.stiffness, dtype=float).reshape(-1)
+        if positions.ndim != 2 or positions.shape[1] != 2 or len(positions) == 0:
+            raise LatticeError(f"positions must be an (N, 2) array with N >= 1, got shape {positions.shape}")
+        n_total = len(positions) + len(anchors)
+        if len(rest) != len(bonds) or len(stiff) != len(bonds):
+            raise LatticeError(
+                f"bonds ({len(bonds)}), rest_lengths ({len(rest)}) and stiffness ({len(stiff)}) must have the same length"
+            )
+        if bonds.size and (bonds.min() < 0 or bonds.max() >= n_total):
+            raise LatticeError(f"bond indices must lie in [0, {n_total}) (N nodes + anchors)")
+        if np.any(bonds[:, 0] == bonds[:, 1]):
+            raise LatticeError("a bond joins a node to itself")
+        if np.any(rest <= 0) or np.any(stiff <= 0):
+            raise LatticeError("rest lengths and stiffnesses must be positive")
+        lengths = self._lengths(positions, anchors, bonds)
+        if np.any(lengths <= 0):
+            raise LatticeError("two bonded points sit at the same reference position")
+        if self.shape is not None and self.shape[0] * self.shape[1] != len(positions):
+            raise LatticeError(f"shape {self.shape} does not match {len(positions)} nodes")
+        for name, value in [("positions", positions), ("anchors", anchors), ("bonds", bonds),
+                            ("rest_lengths", rest), ("stiffness", stiff)]:
+            value.setflags(write=False)
+            object.__setattr__(self, name, value)
+
+    @staticmethod
+    def _lengths(positions, anchors, bonds):
+        points = np.vstack([positions, anchors])
+        return np.linalg.norm(points[bonds[:, 1]] - points[bonds[:, 0]], axis=1)
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of free nodes N."""
+        return len(self.positions)
+
+    @property
+    def bond_lengths(self) -> np.ndarray:
+        """(B,) reference length ``l`` of each bond."""
+        return self._lengths(self.positions, self.anchors, self.bonds)
+
+    @property
+    def bond_directions(self) -> np.ndarray:
+        """(B, 2) unit vector from the first to the second end of each bond."""
+        points = np.vstack([self.positions, self.anchors])
+        d = points[self.bonds[:, 1]] - points[self.bonds[:, 0]]
+        return d / np.linalg.norm(d, axis=1)[:, None]
+
+    def residual_forces(self) -> np.ndarray:
+        """(N, 2) net spring force on each free node in the reference state (units of k).
+
+        Zero for a network whose reference positions are a mechanical equilibrium.
+        """
+        tension = self.stiffness * (self.bond_lengths - self.rest_lengths)
+        f = tension[:, None] * self.bond_directions
+        force = np.zeros((self.n_nodes + len(self.anchors), 2))
+        np.add.at(force, self.bonds[:, 0], f)
+        np.add.at(force, self.bonds[:, 1], -f)
+        return force[: self.n_nodes]
+
+    def row_col(self) -> tuple[np.ndarray, np.ndarray]:
+        """(N,) row and column of each node of a lattice network (row-major order)."""
+        if self.shape is None:
+            raise LatticeError("this network is not a W x L lattice: it has no (row, col)")
+        node = np.arange(self.n_nodes)
+        return node // self.shape[1], node % self.shape[1]
+
+
+def Ladder(width: int, length: int, prestretch: float = 1.28, *, spacing: float = 1.0,
+           stiffness: float = 1.0, rung_stiffness: float | None = None) -> SpringNetwork:
+    """The active ladder: W rows x L free columns on a square lattice, clamped at both ends.
+
+    Reading of the paper's geometry (Fig. 1a and Sec. II B): the nodes sit on a square lattice of
+    spacing ``l_eq``; each of the W rows is a chain of L free nodes tied at both ends, by one more
+    spring each, to a clamped anchor one spacing outside the ladder (the clamped bars of the
+    experiment). The ``(L + 1)`` longitudinal springs of each row have rest length
+    ``l0 = l_eq / alpha`` and so are stretched by ``alpha = prestretch`` (the paper's ~1.28); the
+    rungs joining neighbouring rows are at their rest length (nothing holds the ladder open across
+    its width). This is the reading under which the lowest mode is the first in-phase transverse
+    mode with ``omega_1^2 = 4 (1 - 1/alpha) sin^2(pi / (2 (L + 1))) ~ 0.0127`` for L = 12, as in the
+    paper ("~ 0.01"), and the transverse stiffness does not depend on W, as the paper notes for the
+    idealized network.
+
+    Parameters
+    ----------
+    width, length : int
+        Number of rows W >= 1 and of free columns L >= 1.
+    prestretch : float
+        ``alpha = l_eq / l0 >= 1`` of the longitudinal springs. ``1`` gives floppy transverse modes.
+    spacing : float
+        Lattice spacing ``l_eq`` in the unit of the positions (e.g. l_a for the model).
+    stiffness : float
+        Spring constant of the longitudinal springs, units of k.
+    rung_stiffness : float, optional
+        Spring constant of the rungs (default: ``stiffness``).
+
+    Returns
+    -------
+    SpringNetwork
+        Nodes in row-major order (node = row * L + col); row 0 is the top row (smallest y) and
+        column 0 the left column (smallest x).
+    """
+    width, length = int(width), int(length)
+    if width < 1 or length < 1:
+        raise ParameterError(f"a ladder needs width >= 1 and length >= 1, got width={width}, length={length}")
+    if not np.isfinite(prestretch) or prestretch < 1:
+        raise ParameterError(f"prestretch must be >= 1 (springs stretched, not compressed), got {prestretch}")
+    if spacing <= 0 or stiffness <= 0:
+        raise ParameterError("spacing and stiffness must be positive")
+    rung_stiffness = stiffness if rung_stiffness is None else rung_stiffness
+    rows, cols = np.divmod(np.arange(width * length), length)
+    positions = np.column_stack([cols * spacing, rows * spacing]).astype(float)
+    n = width * length
+    # anchors: left of column 0 then right of column L-1, for each row
+    anchors = np.vstack([
+        np.column_stack([np.full(width, -spacing), np.arange(width) * spacing]),
+        np.column_stack([np.full(width, length * spacing), np.arange(width) * spacing]),
+    ])
+    bonds, rest, stiff = [], [], []
+    l0 = spacing / prestretch
+    for r in range(width):
+        chain = [n + r] + [r * length + c for c in range(length)] + [n + width + r]
+        for a, b in zip(chain[:-1], chain[1:]):
+            bonds.append((a, b)); rest.append(l0); stiff.append(stiffness)
+    for r in range(width - 1):
+        for c in range(length):
+            bonds.append((r * length + c, (r + 1) * length + c)); rest.append(spacing); stiff.append(rung_stiffness)
+    return SpringNetwork(positions=positions, anchors=anchors, bonds=np.array(bonds),
+                         rest_lengths=np.array(rest), stiffness=np.array(stiff),
+                         shape=(width, length), spacing=float(spacing), prestretch=float(prestretch))
+
+
+def dynamical_matrix(network: SpringNetwork) -> sp.csr_matrix:
+    """Dynamical matrix of the prestressed network, (2N, 2N) sparse, units of k.
+
+    Each bond contributes ``k [e e^T + (1 - l0/l)(I - e e^T)]``: its stiffness along the bond
+    direction ``e`` and its tension ``k (l - l0)`` divided by its length across it.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        Symmetric positive semi-definite for a stretched network; index ``2 i`` is ``x`` of node
+        ``i`` and ``2 i + 1`` its ``y``.
+    """
+    n = network.n_nodes
+    e = network.bond_directions
+    tension_ratio = 1.0 - network.rest_lengths / network.bond_lengths
+    eye = np.eye(2)
+    outer = e[:, :, None] * e[:, None, :]
+    blocks = network.stiffness[:, None, None] * (outer + tension_ratio[:, None, None] * (eye - outer))
+    rows, cols, vals = [], [], []
+    ab = np.arange(2)
+    for (i, j), k_b in zip(network.bonds, blocks):
+        for p, q, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+            if p < n and q < n:
+                rows.append((2 * p + ab)[:, None].repeat(2, 1).ravel())
+                cols.append((2 * q + ab)[None, :].repeat(2, 0).ravel())
+                vals.append(sign * k_b.ravel())
+    matrix = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(2 * n, 2 * n)).tocsr()
+    matrix.sum_duplicates()
+    matrix.eliminate_zeros()
+    return matrix
+
+
+@dataclass(frozen=True, eq=False)
+class NormalModes:
+    """Normal modes of a spring network, ascending ``omega^2``.
+
+    Attributes
+    ----------
+    omega2 : (K,) float array
+        Eigenvalues of the dynamical matrix, units of k (``omega^2`` in units of k/gamma).
+    vectors : (2N, K) float array
+        Unit eigenvectors ``phi_k`` (columns), node-by-node layout, deterministic sign, an
+        orthonormal and reproducible basis inside degenerate levels.
+    kind : (K,) str array
+        ``"transverse"`` when most of the weight lies across the lattice (``y``), else
+        ``"longitudinal"``.
+    harmonic : (K,) int array
+        For a W x L lattice, the number m of half-waves along the length (1..L); 0 otherwise.
+    branch : (K,) int array
+        For a W x L lattice, the number p of nodes of the profile across the width (0 = all rows
+        in phase); 0 otherwise.
+    n_zero_modes : int
+        Number of modes with ``omega^2 < ZERO_MODE_TOL`` (floppy modes).
+    """
+
+    omega2: np.ndarray
+    vectors: np.ndarray
+    kind: np.ndarray
+    harmonic: np.ndarray
+    branch: np.ndarray
+    n_zero_modes: int
+
+    @property
+    def is_floppy(self) -> bool:
+        """True when the network has zero-frequency modes (no restoring force along them)."""
+        return self.n_zero_modes > 0
+
+    def __len__(self) -> int:
+        return len(self.omega2)
+
+    def table(self):
+        """The mode table as a DataFrame with columns index, omega2, kind, harmonic, branch."""
+        import pandas as pd
+
+        return pd.DataFrame({"index": np.arange(1, len(self) + 1), "omega2": self.omega2, "kind": self.kind,
+                             "harmonic": self.harmonic, "branch": self.branch})
+
+
+def _fix_sign(vectors: np.ndarray) -> np.ndarray:
+    """Make the first component whose size is at least half the largest one positive."""
+    out = vectors.copy()
+    for k in range(out.shape[1]):
+        v = out[:, k]
+        j = np.argmax(np.abs(v) >= 0.5 * np.abs(v).max())
+        if v[j] < 0:
+            out[:, k] = -v
+    return out
+
+
+def _canonical_basis(block: np.ndarray) -> np.ndarray:
+    """A reproducible orthonormal basis of the span of ``block`` (n, d), independent of the input basis.
+
+    Greedy pivoting on the (unique) projector onto the span: at each step take the coordinate axis
+    (in index order, ties broken by the first) whose projection is largest, normalize, and deflate.
+    """
+    n, d = block.shape
+    q, _ = np.linalg.qr(block)
+    projector = q @ q.T
+    basis = []
+    for _ in range(d):
+        norms = np.linalg.norm(projector, axis=0)
+        j = int(np.argmax(norms >= norms.max() * (1 - 1e-9)))
+        v = projector[:, j] / norms[j]
+        basis.append(v)
+        projector = projector - np.outer(v, v @ projector)
+    return np.column_stack(basis)
+
+
+def _canonicalize_degenerate(omega2: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    out = vectors.copy()
+    start = 0
+    scale = max(1.0, float(np.max(np.abs(omega2)))) if len(omega2) else 1.0
+    while start < len(omega2):
+        stop = start + 1
+        while stop < len(omega2) and omega2[stop] - omega2[start] <= DEGENERACY_RTOL * scale:
+            stop += 1
+        if stop - start > 1:
+            out[:, start:stop] = _canonical_basis(out[:, start:stop])
+        start = stop
+    return out
+
+
+def _label(network: SpringNetwork, vectors: np.ndarray):
+    weight_y = np.sum(vectors[1::2] ** 2, axis=0)
+    kind = np.where(weight_y > 0.5, "transverse", "longitudinal")
+    n_modes = vectors.shape[1]
+    harmonic = np.zeros(n_modes, dtype=int)
+    branch = np.zeros(n_modes, dtype=int)
+    if network.shape is not None:
+        width, length = network.shape
+        cols = np.arange(length)
+        rows = np.arange(width)
+        along = np.sin(np.pi * np.outer(np.arange(1, length + 1), cols + 1) / (length + 1))  # (m, col)
+        across = np.cos(np.pi * np.outer(np.arange(width), rows + 0.5) / width)  # (p, row)
+        for k in range(n_modes):
+            comp = 1 if kind[k] == "transverse" else 0
+            field_ = vectors[comp::2, k].reshape(width, length)
+            harmonic[k] = 1 + int(np.argmax(np.sum((field_ @ along.T) ** 2, axis=0)))
+            branch[k] = int(np.argmax(np.sum((across @ field_) ** 2, axis=1)))
+    return kind, harmonic, branch
+
+
+def normal_modes(network: SpringNetwork, k: int | None = None, *, method: str = "auto") -> NormalModes:
+    """Normal modes of the prestressed network, ascending ``omega^2``.
+
+    Parameters
+    ----------
+    network : SpringNetwork
+    k : int, optional
+        Number of lowest modes wanted (default: all 2N).
+    method : {"auto", "dense", "sparse"}
+        ``auto`` uses a dense symmetric eigensolver for all modes or small networks and a
+        shift-invert sparse solver (Lanczos, ARPACK) for the lowest ``k`` of a large one.
+
+    Returns
+    -------
+    NormalModes
+        Warns with :class:`FloppyModeWarning` when there are zero modes (``result.is_floppy``).
+    """
+    matrix = dynamical_matrix(network)
+    n_dof = matrix.shape[0]
+    k = n_dof if k is None else int(k)
+    if not 1 <= k <= n_dof:
+        raise ParameterError(f"k must be between 1 and 2N = {n_dof}, got {k}")
+    if method not in ("auto", "dense", "sparse"):
+        raise ParameterError(f"method must be 'auto', 'dense' or 'sparse', got {method!r}")
+    use_sparse = method == "sparse" or (method == "auto" and n_dof > DENSE_MAX_DOF and k < n_dof // 4)
+    if use_sparse:
+        if k >= n_dof - 1:
+            raise ParameterError(f"the sparse solver needs k < 2N - 1 = {n_dof - 1}; use method='dense'")
+        n_extra = min(n_dof - 2, k + 8)  # a margin so that a degenerate level at the edge is whole
+        sigma = -1e-2 * float(matrix.diagonal().mean())
+        v0 = np.cos(np.arange(n_dof) * 0.7) + 1.5  # fixed start vector: reproducible ARPACK runs
+        omega2, vectors = spla.eigsh(matrix, k=n_extra, sigma=sigma, which="LM", v0=v0)
+    else:
+        omega2, vectors = np.linalg.eigh(matrix.toarray())
+    order = np.argsort(omega2, kind="stable")
+    omega2, vectors = omega2[order], vectors[:, order]
+    omega2 = np.where(np.abs(omega2) < ZERO_MODE_TOL, 0.0, omega2)
+    vectors = _fix_sign(_canonicalize_degenerate(omega2, vectors))
+    omega2, vectors = omega2[:k], vectors[:, :k]
+    n_zero = int(np.sum(omega2 < ZERO_MODE_TOL))
+    if n_zero:
+        warnings.warn(f"the network has {n_zero} zero (floppy) modes: there is no restoring force along them "
+                      "(for a ladder, use prestretch > 1)", FloppyModeWarning, stacklevel=2)
+    kind, harmonic, branch = _label(network, vectors)
+    for arr in (omega2, vectors, kind, harmonic, branch):
+        arr.setflags(write=False)
+    return NormalModes(omega2=omega2, vectors=vectors, kind=kind, harmonic=harmonic, branch=branch,
+                       n_zero_modes=n_zero)
+
+
+def ladder_mode_closed_form(width: int, length: int, prestretch: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact spectrum of the ideal stretched ladder of :func:`Ladder` (unit stiffnesses).
+
+    Transverse modes: ``4 (1 - 1/alpha) sin^2(pi m / (2 (L + 1))) + 4 sin^2(pi p / (2 W))``
+    (m = 1..L half-waves along the length, p = 0..W-1 across the width; p = 0 is the in-phase
+    branch). Longitudinal modes: ``4 sin^2(pi m / (2 (L + 1)))``, each W-fold degenerate (the
+    unstretched rungs give no longitudinal coupling between rows).
+
+    Returns
+    -------
+    transverse, longitudinal : (W*L,) float arrays, sorted ascending
+    """
+    m = np.arange(1, length + 1)
+    p = np.arange(width)
+    along = 4 * np.sin(np.pi * m / (2 * (length + 1))) ** 2
+    across = 4 * np.sin(np.pi * p / (2 * width)) ** 2
+    transverse = (1 - 1 / prestretch) * along[None, :] + across[:, None]
+    longitudinal = np.repeat(along[None, :], width, axis=0)
+    return np.sort(transverse.ravel()), np.sort(longitudinal.ravel())
