@@ -1,4 +1,4 @@
-"""Shared test set-up: strict floating point (a stray overflow or invalid operation fails loudly)."""
+"""Shared test set-up: strict floating point (a stray overflow, division by zero or invalid operation fails loudly; underflow to zero is benign)."""
 
 import matplotlib
 
@@ -10,5 +10,5 @@ import pytest
 
 @pytest.fixture(autouse=True)
 def strict_numerics():
-    with np.errstate(all="raise"):
+    with np.errstate(divide="raise", over="raise", invalid="raise", under="ignore"):
         yield

@@ -1,0 +1,96 @@
+"""Tracks table: round trips with metadata, validation errors, atomic writes."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hexbug_tracking.errors import TracksFileError
+from hexbug_tracking.tracks import read_tracks, sidecar_path, write_tracks
+
+
+def make_table(width=2, length=3, frames=5, fps=25.0, seed=0):
+    rng = np.random.default_rng(seed)
+    frame, node = np.meshgrid(np.arange(frames), np.arange(width * length), indexing="ij")
+    frame, node = frame.ravel(), node.ravel()
+    table = pd.DataFrame({
+        "frame": frame, "time": frame / fps, "node": node, "row": node // length, "col": node % length,
+        "x": 100 + 50.0 * (node % length) + rng.normal(0, 0.1, frame.size),
+        "y": 80 + 50.0 * (node // length) + rng.normal(0, 0.1, frame.size),
+        "theta": rng.uniform(-np.pi, np.pi, frame.size),
+    })
+    table.loc[7, ["x", "y", "theta"]] = np.nan
+    return table
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_round_trip_keeps_values_and_metadata(tmp_path, suffix):
+    table = make_table()
+    path = tmp_path / f"tracks{suffix}"
+    meta = {"fps": 25.0, "width": 2, "length": 3, "units": "px", "parameters": {"pi": 0.05},
+            "reference_positions": np.zeros((6, 2))}
+    write_tracks(table, path, meta)
+    back = read_tracks(path)
+    pd.testing.assert_frame_equal(back[table.columns.tolist()], table, check_exact=False, rtol=1e-9)
+    assert back.attrs["fps"] == 25.0 and back.attrs["parameters"] == {"pi": 0.05}
+    assert back.attrs["reference_positions"] == [[0.0, 0.0]] * 6
+    assert np.isnan(back.loc[7, "theta"])
+
+
+def test_plain_csv_without_sidecar_infers_fps_and_shape(tmp_path):
+    path = tmp_path / "plain.csv"
+    make_table(fps=30.0).to_csv(path, index=False)
+    back = read_tracks(path)
+    assert back.attrs["fps"] == pytest.approx(30.0)
+    assert (back.attrs["width"], back.attrs["length"]) == (2, 3)
+    back = read_tracks(path, width=4, length=3)  # the command line can always say W and L
+    assert back.attrs["width"] == 4
+
+
+def bad(table, **changes):
+    table = table.copy()
+    for key, value in changes.items():
+        table[key] = value
+    return table
+
+
+@pytest.mark.parametrize("case, mutate, message", [
+    ("missing_column", lambda t: t.drop(columns="theta"), "missing column.*theta"),
+    ("text_in_float", lambda t: bad(t, x=["a"] + list(t["x"][1:])), "'x' must be numeric"),
+    ("fractional_frame", lambda t: bad(t, frame=t["frame"] + 0.5), "'frame' must hold integers, found fractional"),
+    ("duplicate", lambda t: pd.concat([t, t.iloc[[3]]]), "duplicate \\(frame, node\\)"),
+    ("outside_lattice", lambda t: bad(t, row=t["row"] + 5, node=t["node"] + 15), "outside the 2 x 3 lattice"),
+    ("node_mismatch", lambda t: bad(t, node=t["node"][::-1].to_numpy()), "does not equal row \\* L \\+ col"),
+    ("infinite", lambda t: bad(t, y=np.r_[np.inf, t["y"][1:]]), "infinite"),
+    ("angle_in_degrees", lambda t: bad(t, theta=np.degrees(t["theta"])), "theta must be an angle in radians"),
+    ("empty", lambda t: t.iloc[:0], "no rows"),
+])
+def test_each_bad_file_gives_its_own_error(tmp_path, case, mutate, message):
+    path = tmp_path / f"{case}.csv"
+    mutate(make_table()).to_csv(path, index=False)
+    json_path = sidecar_path(path)
+    json_path.write_text(json.dumps({"width": 2, "length": 3}))
+    with pytest.raises(TracksFileError, match=message):
+        read_tracks(path)
+
+
+def test_unreadable_and_missing_files(tmp_path):
+    with pytest.raises(TracksFileError, match="no such tracks file"):
+        read_tracks(tmp_path / "nothing.parquet")
+    junk = tmp_path / "junk.parquet"
+    junk.write_bytes(b"this is not parquet")
+    with pytest.raises(TracksFileError, match="not a readable Parquet file|cannot be read"):
+        read_tracks(junk)
+    with pytest.raises(TracksFileError, match="unknown tracks format"):
+        read_tracks(tmp_path / "tracks.txt")
+
+
+def test_failed_write_leaves_nothing_behind(tmp_path):
+    path = tmp_path / "out.parquet"
+    write_tracks(make_table(), path)
+    before = path.read_bytes()
+    with pytest.raises(TracksFileError):
+        write_tracks(make_table().drop(columns="x"), path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.parquet"]
