@@ -1,0 +1,317 @@
+"""Imaging effects of a scene: what each one does, its parameters, and the chain that applies them.
+
+Only the effects a scene names are built. An effect that is not named costs nothing: no random
+stream is created, no buffer allocated, no per-frame work done. Every effect that draws random
+numbers has its own stream, seeded from the scene's imaging seed, the effect's fixed code and its
+occurrence (and, for per-frame draws, the frame index), so switching one effect on or off never
+changes another's draws, and any frame can be rendered alone (the preview equals the video frame).
+
+Order of the chain (fixed, physical): the scene is drawn (``floor_texture`` under it,
+``missing_node`` left out, ``motion_blur`` averaged over the exposure), then ``occlusion`` (an object
+in the scene), ``camera_shake`` (the whole image moves), ``gaussian_blur`` (optics),
+``illumination_gradient`` and ``vignette`` (a fixed gain map), ``flicker`` (a gain per frame),
+``contrast``, ``sensor_noise``, quantization to 8 bits, then ``compression`` (a JPEG round trip,
+standing in for a lossy camera codec; this OpenCV build cannot write H.264).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["EFFECTS", "EFFECT_CODES", "Param", "effect_rng", "ImagingChain", "visibility"]
+
+
+@dataclass(frozen=True)
+class Param:
+    """One effect parameter: type (``float``, ``int``, ``list``), default, allowed range and meaning."""
+
+    kind: type
+    default: object
+    lo: float | None = None
+    hi: float | None = None
+    doc: str = ""
+    lo_open: bool = False
+    choices: tuple = ()
+
+    def describe(self) -> str:
+        if self.kind is list:
+            return "a list of numbers"
+        lo = "" if self.lo is None else (f"> {self.lo}" if self.lo_open else f">= {self.lo}")
+        hi = "" if self.hi is None else f"<= {self.hi}"
+        rng = " and ".join(s for s in (lo, hi) if s)
+        return f"{'an integer' if self.kind is int else 'a number'}" + (f" {rng}" if rng else "")
+
+
+#: Every effect a scene may name, with its parameters (all optional, defaults shown).
+EFFECTS: dict[str, dict[str, Param]] = {
+    "floor_texture": {
+        "amplitude": Param(float, 12.0, 0, 255, "rms grey-level variation of the floor"),
+        "scale_px": Param(float, 3.0, 0, 200, "correlation length of the texture (pixels)", lo_open=True),
+    },
+    "missing_node": {
+        "node": Param(int, 0, 0, None, "node index (row * L + col) not drawn"),
+        "start_frame": Param(int, 0, 0, None, "first frame without it"),
+        "n_frames": Param(int, -1, -1, None, "number of frames without it (-1: to the end)"),
+    },
+    "motion_blur": {
+        "exposure": Param(float, 0.5, 0, 1, "exposure as a fraction of the frame interval", lo_open=True),
+        "samples": Param(int, 7, 2, 200, "minimum number of sub-frame positions averaged"),
+    },
+    "occlusion": {
+        "node": Param(int, -1, -1, None, "occlude this node (a disc following it); -1: use region"),
+        "region": Param(list, [], doc="[x, y, width, height] of a fixed occluding rectangle (pixels)"),
+        "start_frame": Param(int, 0, 0, None, "first occluded frame"),
+        "n_frames": Param(int, 12, 1, None, "number of occluded frames"),
+        "grey": Param(float, 90.0, 0, 255, "grey level of the occluder"),
+    },
+    "camera_shake": {
+        "amplitude_px": Param(float, 1.0, 0, 100, "rms displacement of the image (pixels)"),
+        "correlation_frames": Param(float, 4.0, 0, 1e4, "correlation time of the shake (frames)", lo_open=True),
+    },
+    "gaussian_blur": {
+        "sigma_px": Param(float, 1.0, 0, 50, "standard deviation of the blur (pixels)", lo_open=True),
+    },
+    "illumination_gradient": {
+        "strength": Param(float, 0.3, 0, 1, "relative change of brightness across the frame"),
+        "angle_deg": Param(float, 0.0, -360, 360, "direction of increasing brightness (degrees, image frame)"),
+    },
+    "vignette": {
+        "strength": Param(float, 0.4, 0, 1, "relative darkening at the corners"),
+    },
+    "flicker": {
+        "amplitude": Param(float, 0.05, 0, 1, "relative amplitude of the periodic brightness change"),
+        "frequency_hz": Param(float, 7.0, 0, None, "apparent flicker frequency (Hz)"),
+        "jitter": Param(float, 0.0, 0, 1, "rms relative random brightness change per frame"),
+    },
+    "contrast": {
+        "gain": Param(float, 0.4, 0, 10, "contrast gain about the pivot (< 1: low contrast)", lo_open=True),
+        "pivot": Param(float, 128.0, 0, 255, "grey level left unchanged"),
+    },
+    "sensor_noise": {
+        "sigma": Param(float, 3.0, 0, 255, "rms read noise (grey levels)"),
+        "shot": Param(float, 0.0, 0, 100, "shot-noise variance per grey level (variance = sigma^2 + shot * I)"),
+    },
+    "compression": {
+        "quality": Param(int, 40, 1, 100, "JPEG quality of the per-frame lossy round trip"),
+    },
+}
+
+#: Fixed code of each effect, used in its random stream's seed (never renumber).
+EFFECT_CODES = {"floor_texture": 1, "missing_node": 2, "motion_blur": 3, "occlusion": 4, "camera_shake": 5,
+                "gaussian_blur": 6, "illumination_gradient": 7, "vignette": 8, "flicker": 9, "contrast": 10,
+                "sensor_noise": 11, "compression": 12}
+
+#: Effects that may be named more than once.
+REPEATABLE = ("occlusion", "missing_node")
+
+
+def effect_rng(seed: int, name: str, occurrence: int = 0, frame: int | None = None) -> np.random.Generator:
+    """The random stream of one effect (and one frame, for per-frame draws)."""
+    key = (EFFECT_CODES[name], occurrence) if frame is None else (EFFECT_CODES[name], occurrence, 1, frame)
+    return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=key))
+
+
+def _named(effects, name):
+    return [(k, e) for k, e in enumerate_occurrences(effects) if e["type"] == name]
+
+
+def enumerate_occurrences(effects):
+    """Yield ``(occurrence, effect)`` where occurrence counts earlier effects of the same type."""
+    seen: dict[str, int] = {}
+    for e in effects:
+        k = seen.get(e["type"], 0)
+        seen[e["type"]] = k + 1
+        yield k, e
+
+
+def _in_window(e, frame):
+    start, n = e["start_frame"], e["n_frames"]
+    return frame >= start and (n < 0 or frame < start + n)
+
+
+def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer_px: float) -> np.ndarray:
+    """Which nodes can be seen in each frame.
+
+    Parameters
+    ----------
+    effects : list of dict
+        Resolved effects of the scene.
+    positions : (T, N, 2) float array, pixels
+        Ring centres in the steady camera frame.
+    frames : (T,) int array
+        Frame indices.
+    ring_outer_px : float
+        Outer ring radius: a ring that overlaps an occluding region is counted as not visible.
+
+    Returns
+    -------
+    (T, N) bool array
+        False for a missing node, an occluded node, or a NaN position.
+    """
+    positions = np.asarray(positions, float)
+    frames = np.asarray(frames)
+    vis = np.all(np.isfinite(positions), axis=-1)
+    for e in effects:
+        if e["type"] not in ("missing_node", "occlusion"):
+            continue
+        window = np.array([_in_window(e, int(f)) for f in frames])
+        if e["type"] == "missing_node" or e["node"] >= 0:
+            vis[window, e["node"]] = False
+        else:
+            x, y, w, h = e["region"]
+            px = np.clip(positions[..., 0], x, x + w)
+            py = np.clip(positions[..., 1], y, y + h)
+            near = np.hypot(positions[..., 0] - px, positions[..., 1] - py) < ring_outer_px
+            vis &= ~(near & window[:, None])
+    return vis
+
+
+class ImagingChain:
+    """The imaging effects of a scene, built once and applied frame by frame.
+
+    Parameters
+    ----------
+    effects : list of dict
+        Resolved effects (``type`` plus every parameter).
+    shape : (int, int)
+        Frame (height, width) in pixels.
+    fps : float
+        Frames per second (for flicker).
+    n_frames : int
+        Number of frames of the video (for sequences drawn at once: camera shake, flicker jitter).
+    seed : int
+        Imaging seed.
+    ring_outer_px : float
+        Outer ring radius (size of the disc occluding a node).
+    """
+
+    def __init__(self, effects, *, shape, fps, n_frames, seed, ring_outer_px):
+        self.effects = list(effects)
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.fps = float(fps)
+        self.seed = int(seed)
+        self.ring_outer_px = float(ring_outer_px)
+        names = {e["type"] for e in self.effects}
+        self.names = names
+        h, w = self.shape
+        self.background = None
+        if "floor_texture" in names:
+            self.background = self._floor_texture()
+        self.gain_map = None
+        if names & {"illumination_gradient", "vignette"}:
+            yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+            xn, yn = (xx - (w - 1) / 2) / max(w - 1, 1), (yy - (h - 1) / 2) / max(h - 1, 1)
+            gain = np.ones((h, w), np.float32)
+            for _, e in _named(self.effects, "illumination_gradient"):
+                a = np.deg2rad(e["angle_deg"])
+                gain *= (1 + e["strength"] * (np.cos(a) * xn + np.sin(a) * yn)).astype(np.float32)
+            for _, e in _named(self.effects, "vignette"):
+                r2 = (xn ** 2 + yn ** 2) / 0.5  # 1 at the corners
+                gain *= (1 - e["strength"] * r2).astype(np.float32)
+            self.gain_map = gain[:, :, None]
+        self.shake = None
+        if "camera_shake" in names:
+            (k, e), = _named(self.effects, "camera_shake")
+            rng = effect_rng(self.seed, "camera_shake", k)
+            a = np.exp(-1.0 / e["correlation_frames"])
+            steps = rng.standard_normal((int(n_frames), 2))
+            shake = np.empty((int(n_frames), 2))
+            shake[0] = steps[0]
+            for i in range(1, len(shake)):
+                shake[i] = a * shake[i - 1] + np.sqrt(1 - a * a) * steps[i]
+            self.shake = e["amplitude_px"] * shake
+        self.flicker = None
+        if "flicker" in names:
+            (k, e), = _named(self.effects, "flicker")
+            t = np.arange(int(n_frames)) / self.fps
+            gain = 1 + e["amplitude"] * np.sin(2 * np.pi * e["frequency_hz"] * t)
+            if e["jitter"] > 0:
+                gain = gain + e["jitter"] * effect_rng(self.seed, "flicker", k).standard_normal(len(t))
+            self.flicker = gain.astype(np.float32)
+        self._noise_buf = None
+        if "sensor_noise" in names:
+            self._noise_buf = np.empty((h, w, 3), np.float32)
+
+    def _floor_texture(self):
+        import cv2
+
+        (k, e), = _named(self.effects, "floor_texture")
+        h, w = self.shape
+        rng = effect_rng(self.seed, "floor_texture", k)
+        noise = rng.standard_normal((h, w)).astype(np.float32)
+        smooth = cv2.GaussianBlur(noise, (0, 0), e["scale_px"], borderType=cv2.BORDER_REFLECT)
+        smooth *= e["amplitude"] / max(float(smooth.std()), 1e-12)
+        return smooth[:, :, None]
+
+    def floor(self, floor_colour) -> np.ndarray | None:
+        """The floor image (H, W, 3) float32 with its texture, or None for a uniform floor."""
+        if self.background is None:
+            return None
+        return np.asarray(floor_colour, np.float32) + self.background
+
+    def shake_offsets(self, frame: int) -> tuple[float, float]:
+        """Image displacement (dx, dy) in pixels of ``frame`` (0, 0 without camera shake)."""
+        if self.shake is None:
+            return 0.0, 0.0
+        return float(self.shake[frame, 0]), float(self.shake[frame, 1])
+
+    def occlude(self, image: np.ndarray, frame: int, positions: np.ndarray) -> None:
+        """Draw the occluders active in ``frame`` onto ``image`` (in place)."""
+        from .render import DISC, BOX, draw_shapes
+
+        for _, e in _named(self.effects, "occlusion"):
+            if not _in_window(e, frame):
+                continue
+            grey = np.full((1, 3), e["grey"], np.float32)
+            if e["node"] >= 0:
+                x, y = positions[e["node"]]
+                params = np.array([[DISC, x, y, self.ring_outer_px + 6.0, 0, 0, 0, 0]], float)
+            else:
+                x, y, w, h = e["region"]
+                params = np.array([[BOX, x + w / 2, y + h / 2, 1.0, 0.0, w / 2, h / 2, 0.0]], float)
+            draw_shapes(image, params, grey, np.zeros((0, 2)))
+
+    def optics(self, image: np.ndarray, frame: int) -> np.ndarray:
+        """Camera shake, blur, gain map, flicker, contrast and sensor noise, in that order.
+
+        ``image`` is an (H, W, 3) float32 array (grey levels); the result may be a new array.
+        """
+        import cv2
+
+        if self.shake is not None:
+            dx, dy = self.shake[frame]
+            m = np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
+            image = cv2.warpAffine(image, m, (self.shape[1], self.shape[0]), flags=cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+        for _, e in _named(self.effects, "gaussian_blur"):
+            image = cv2.GaussianBlur(image, (0, 0), e["sigma_px"], borderType=cv2.BORDER_REPLICATE)
+        if self.gain_map is not None:
+            image *= self.gain_map
+        if self.flicker is not None:
+            image *= self.flicker[frame]
+        for _, e in _named(self.effects, "contrast"):
+            image -= e["pivot"]
+            image *= e["gain"]
+            image += e["pivot"]
+        if self._noise_buf is not None:
+            (k, e), = _named(self.effects, "sensor_noise")
+            rng = effect_rng(self.seed, "sensor_noise", k, frame)
+            rng.standard_normal(out=self._noise_buf, dtype=np.float32)
+            if e["shot"] > 0:
+                self._noise_buf *= np.sqrt(e["sigma"] ** 2 + e["shot"] * np.maximum(image, 0.0))
+            else:
+                self._noise_buf *= e["sigma"]
+            image += self._noise_buf
+        return image
+
+    def finish(self, image: np.ndarray) -> np.ndarray:
+        """Quantize to uint8 (rounding, clipped to 0..255), then the lossy compression round trip."""
+        out = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        for _, e in _named(self.effects, "compression"):
+            import cv2
+
+            ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(e["quality"])])
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return out
