@@ -14,6 +14,7 @@ __all__ = ["main", "build_parser"]
 COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
     "hexbug_tracking.commands.analyze",
+    "modelfit.commands.scene",
 )
 
 
