@@ -1,0 +1,67 @@
+"""``hexbug simulate``: simulate the N-body active ladder and write a tracks table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hexbug_tracking.errors import ParameterError
+
+__all__ = ["register", "main", "replica_path"]
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "simulate", help="simulate the model ladder (eq. N_harmonic_approx) and write a tracks table",
+        description="Integrate du/dt = Pi n - M u, dtheta/dt = n_perp . du/dt + sqrt(2D) xi on a W x L ladder "
+                    "(model units: time gamma/k, length l_a; lattice spacing 10 l_a) from u = 0 and random "
+                    "orientations, and write the trajectory as a tracks table (model units, exact reference "
+                    "positions in the metadata) that 'hexbug analyze' reads. With --replicas R > 1, one file "
+                    "per replica: OUT_r000.parquet, OUT_r001.parquet, ... (replica r uses stream r of "
+                    "SeedSequence(seed).spawn(R)).")
+    p.add_argument("--width", type=int, default=2, help="number of rows W (default 2)")
+    p.add_argument("--length", type=int, default=12, help="number of free columns L (default 12)")
+    p.add_argument("--prestretch", type=float, default=1.28, help="alpha = l_eq / l0 (default 1.28)")
+    p.add_argument("--spacing", type=float, default=None, help="lattice spacing in l_a (default 10)")
+    p.add_argument("--pi", type=float, required=True, help="elasto-active coupling Pi = l_e / l_a")
+    p.add_argument("--noise", type=float, required=True, help="angular noise D (0: deterministic)")
+    p.add_argument("--dt", type=float, default=None, help="time step in gamma/k (default 0.01)")
+    p.add_argument("--steps", type=int, required=True, help="number of time steps")
+    p.add_argument("--save-every", type=int, default=1, help="write every K-th step (default 1)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: fresh entropy)")
+    p.add_argument("--replicas", type=int, default=None, help="number of independent replicas")
+    p.add_argument("--integrator", choices=("euler", "heun"), default="euler",
+                   help="Euler-Maruyama (default) or stochastic Heun")
+    p.add_argument("--nonlinear", action="store_true", help="geometric springs instead of the harmonic matrix")
+    p.add_argument("--px-per-la", type=float, default=None, help="write x, y in pixels with this scale")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output tracks file (.parquet or .csv)")
+    p.set_defaults(func=main)
+
+
+def replica_path(path: Path, r: int, n_replicas: int) -> Path:
+    """File of replica ``r``: ``OUT`` itself for a single run, else ``OUT_r{r:03d}`` + suffix."""
+    if n_replicas <= 1:
+        return path
+    return path.with_name(f"{path.stem}_r{r:03d}{path.suffix}")
+
+
+def main(args) -> None:
+    from hexbug_tracking.lattice import Ladder
+    from hexbug_tracking.tracks import write_tracks
+
+    from ..simulate import DEFAULT_DT, DEFAULT_SPACING_LA, simulate_ladder, trajectory_to_tracks
+
+    if args.output.suffix.lower() not in (".parquet", ".pq", ".csv"):
+        raise ParameterError(f"{args.output}: the output must end in .parquet or .csv")
+    spacing = DEFAULT_SPACING_LA if args.spacing is None else args.spacing
+    network = Ladder(args.width, args.length, args.prestretch, spacing=spacing)
+    dt = DEFAULT_DT if args.dt is None else args.dt
+    long_run = args.steps * network.n_nodes * (args.replicas or 1) > 5e7
+    traj = simulate_ladder(network, pi=args.pi, noise=args.noise, dt=dt, n_steps=args.steps,
+                           save_every=args.save_every, seed=args.seed, integrator=args.integrator,
+                           replicas=args.replicas if (args.replicas or 1) > 1 else None,
+                           nonlinear=args.nonlinear, progress=long_run)
+    n_rep = traj.n_runs or 1
+    for r in range(n_rep):
+        table = trajectory_to_tracks(traj, network, px_per_la=args.px_per_la, run=r if traj.n_runs else None)
+        out = write_tracks(table, replica_path(args.output, r, n_rep))
+        print(f"wrote {out} ({len(traj.t)} frames of {network.n_nodes} nodes, t = 0 .. {traj.t[-1]:g} gamma/k)")
