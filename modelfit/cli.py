@@ -14,7 +14,10 @@ __all__ = ["main", "build_parser"]
 COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
     "hexbug_tracking.commands.analyze",
+    "modelfit.commands.simulate",
     "modelfit.commands.scene",
+    "modelfit.commands.sweep",
+    "modelfit.commands.demo",
 )
 
 

@@ -1,0 +1,696 @@
+"""Parameter sweeps and batches: the sweep file, its grid, seeds, and a resumable Dask task runner.
+
+A *sweep file* (TOML) names a model, its structure, a grid of parameters, the number of replicas,
+the run settings and the sweep seed::
+
+    [sweep]
+    model = "ladder"          # a name in MODELS: "ladder", "rail", "cg_mode", ...
+    seed = 20240611           # the sweep seed (int >= 0)
+    replicas = 2              # independent runs per grid point
+
+    [structure]               # model-specific, e.g. width, length, prestretch for the ladder
+    width = 2
+    length = 12
+
+    [grid]                    # a number, a list, or a range table, per key
+    Pi_over_omega2 = {start = 0.5, stop = 5.0, num = 10}
+    D = [1e-4, 1e-3, 1e-2]
+    N = [6, 24, 54]           # ladder: N nodes at fixed aspect ratio and physical size
+
+    [run]                     # model time units (gamma/k)
+    dt = 0.01
+    duration = 2000.0
+    transient = 200.0
+
+    [output]
+    spectrum = true
+
+Every (grid point, replica) is one *task*: it simulates and reduces the run to a row of observables
+plus small named curves (spectra, densities, thinned time series); whole trajectories never travel.
+The task seed is drawn from a :class:`numpy.random.SeedSequence` keyed by the sweep seed, a hash of
+the task's physical parameters and its replica number, so a result does not depend on the order in
+which tasks run or on where they run: serial, a :class:`~dask.distributed.LocalCluster` or an
+existing cluster give bit-identical tables.
+
+Each finished task is written at once to ``OUTDIR/tasks/`` (one small Parquet file per task and
+curve); the merged tidy table ``OUTDIR/results.parquet`` (one row per task: parameters, seed,
+observables, status, cost) and one Parquet file per curve family (``spectrum.parquet``, ...) are
+built from those files at the end. A rerun skips the finished tasks; a failed task is retried and
+then reported as a row with ``status = "failed"`` and its error, never dropped.
+
+The model adapters (what a task computes) live in :mod:`modelfit.sweep_tasks`; any callable
+``task(point, *, seed, run, output) -> dict`` can be plugged in with :func:`register_model`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import math
+import os
+import time
+import tomllib
+import traceback
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import pandas as pd
+
+from hexbug_tracking.errors import ParameterError
+from hexbug_tracking.tracks import atomic_write
+
+__all__ = ["ModelSpec", "MODELS", "register_model", "Sweep", "Task", "SweepResult", "load_sweep",
+           "parse_sweep", "expand_range", "expand_tasks", "task_seed", "run_tasks", "run_sweep",
+           "read_results", "open_client", "RUN_DEFAULTS", "OUTPUT_DEFAULTS"]
+
+logger = logging.getLogger(__name__)
+
+#: Defaults of the ``[run]`` table (model time units).
+RUN_DEFAULTS = {"dt": 1e-2, "duration": 1000.0, "transient": 0.0, "save_every": 10, "integrator": "euler",
+                "engine": "auto"}
+#: Defaults of the ``[output]`` table: which curves a task ships back besides its observables.
+OUTPUT_DEFAULTS = {"spectrum": True, "segment": 0.0, "modes": False, "density": False, "density_bins": 90,
+                   "timeseries": False, "timeseries_every": 1, "trajectory": False}
+_SECTIONS = ("sweep", "structure", "grid", "run", "output")
+_SWEEP_KEYS = ("model", "seed", "replicas", "name", "description", "retries")
+#: Mutually exclusive ways of giving the activity: Pi itself, Pi / omega_1^2, (Pi - Pi_c) / omega_1^2
+#: with Pi_c = 2 (omega_1^2 + D) (the coarse-grained threshold, eq:eigenvalue_problem).
+PI_KEYS = ("Pi", "Pi_over_omega2", "Pi_minus_Pic")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model that a sweep can run.
+
+    Attributes
+    ----------
+    name : str
+    task : callable
+        ``task(point, *, seed, run, output) -> dict`` with keys ``observables`` (dict of scalars)
+        and ``curves`` (dict name -> dict of equal-length 1-D arrays). Must be a module-level
+        function (it is pickled to the workers).
+    structure : dict
+        Allowed ``[structure]`` keys with their defaults.
+    grid : tuple of str
+        Allowed ``[grid]`` keys (besides the activity keys of :data:`PI_KEYS` when ``needs_pi``).
+    resolve : callable, optional
+        ``resolve(point, structure) -> dict``: the full physical parameters of one grid point
+        (e.g. width, length, stiffness and Pi of a size-series ladder). Raises ParameterError.
+    needs_pi : bool
+        Whether exactly one of :data:`PI_KEYS` and ``D`` are required in the grid.
+    """
+
+    name: str
+    task: Callable
+    structure: dict = field(default_factory=dict)
+    grid: tuple = ()
+    resolve: Callable | None = None
+    needs_pi: bool = True
+
+
+#: The registry of models by name; filled by :mod:`modelfit.sweep_tasks` on first use.
+MODELS: dict[str, ModelSpec] = {}
+
+
+def register_model(spec: ModelSpec) -> ModelSpec:
+    """Add (or replace) a model in :data:`MODELS`; returns it."""
+    MODELS[spec.name] = spec
+    return spec
+
+
+def _models() -> dict[str, ModelSpec]:
+    from . import sweep_tasks  # noqa: F401  (registers the bundled models)
+
+    return MODELS
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file.
+
+    Attributes
+    ----------
+    name, model : str
+    seed : int
+    replicas : int
+    structure : dict
+        Model structure with defaults filled in.
+    grid : dict[str, list]
+        Expanded grid axes (every value a list of numbers), in file order.
+    run, output : dict
+        Run settings and wanted curves with defaults filled in.
+    retries : int
+        How many times a failing task is retried before it is reported as failed.
+    source : str
+        Path of the file, or ``"<string>"``.
+    """
+
+    name: str
+    model: str
+    seed: int
+    replicas: int
+    structure: dict
+    grid: dict
+    run: dict
+    output: dict
+    retries: int = 1
+    description: str = ""
+    source: str = "<string>"
+
+    @property
+    def n_points(self) -> int:
+        """Number of grid points."""
+        return math.prod(len(v) for v in self.grid.values())
+
+    @property
+    def n_tasks(self) -> int:
+        """Number of tasks (grid points x replicas)."""
+        return self.n_points * self.replicas
+
+
+def _err(source: str, key: str, message: str) -> ParameterError:
+    return ParameterError(f"{source}: {key}: {message}")
+
+
+def _number(source, key, value, *, minimum=None, strict=False, integer=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _err(source, key, f"expected a number, got {value!r}")
+    if integer and not float(value).is_integer():
+        raise _err(source, key, f"expected an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise _err(source, key, f"expected a finite number, got {value!r}")
+    if minimum is not None and (value < minimum or (strict and value == minimum)):
+        raise _err(source, key, f"must be {'>' if strict else '>='} {minimum}, got {value!r}")
+    return int(value) if integer else value
+
+
+def expand_range(spec: dict, *, key: str = "range", source: str = "<string>") -> list[float]:
+    """The values of a range table.
+
+    Parameters
+    ----------
+    spec : dict
+        ``{start, stop, num[, spacing = "linear" | "log"]}`` (both ends included) or
+        ``{start, stop, step}`` (``stop`` included when it falls on the grid, to 1e-9 of a step).
+    key, source : str
+        Names used in error messages.
+
+    Returns
+    -------
+    list of float
+    """
+    allowed = {"start", "stop", "num", "step", "spacing"}
+    unknown = sorted(set(spec) - allowed)
+    if unknown:
+        raise _err(source, f"{key}.{unknown[0]}", f"unknown range key (use start, stop and num or step, spacing)")
+    if "start" not in spec or "stop" not in spec:
+        raise _err(source, key, "a range needs start and stop")
+    start = _number(source, f"{key}.start", spec["start"])
+    stop = _number(source, f"{key}.stop", spec["stop"])
+    if ("num" in spec) == ("step" in spec):
+        raise _err(source, key, "a range needs exactly one of num and step")
+    spacing = spec.get("spacing", "linear")
+    if spacing not in ("linear", "log"):
+        raise _err(source, f"{key}.spacing", f"must be 'linear' or 'log', got {spacing!r}")
+    if "num" in spec:
+        num = _number(source, f"{key}.num", spec["num"], minimum=1, integer=True)
+        if spacing == "log":
+            if start <= 0 or stop <= 0:
+                raise _err(source, key, "a log range needs start > 0 and stop > 0")
+            values = np.geomspace(start, stop, num)
+        else:
+            values = np.linspace(start, stop, num)
+    else:
+        if spacing != "linear":
+            raise _err(source, f"{key}.spacing", "a range with step is linear; use num for a log range")
+        step = _number(source, f"{key}.step", spec["step"])
+        if step == 0 or (stop - start) * step < 0:
+            raise _err(source, f"{key}.step", f"step {step} never goes from {start} to {stop}")
+        count = int(math.floor((stop - start) / step + 1e-9)) + 1
+        values = start + step * np.arange(count)
+    return [float(v) for v in values]
+
+
+def _axis(source, key, value, *, minimum=None, integer=False) -> list:
+    if isinstance(value, dict):
+        values = expand_range(value, key=f"grid.{key}", source=source)
+    elif isinstance(value, list):
+        values = value
+    else:
+        values = [value]
+    if not values:
+        raise _err(source, f"grid.{key}", "an empty list leaves nothing to run")
+    out = [_number(source, f"grid.{key}", v, minimum=minimum, integer=integer) for v in values]
+    if len(set(out)) != len(out):
+        raise _err(source, f"grid.{key}", f"repeated values {out}; use replicas for repeats")
+    return out
+
+
+def parse_sweep(data: dict, *, source: str = "<string>") -> Sweep:
+    """Validate a parsed sweep file (a dict as from :mod:`tomllib`) and fill in defaults.
+
+    Raises
+    ------
+    ParameterError
+        Naming the offending key: an unknown section or key, a wrong type, a non-physical value
+        (negative D or Pi, dt <= 0, duration shorter than dt, ...), an unknown model.
+    """
+    unknown = sorted(set(data) - set(_SECTIONS))
+    if unknown:
+        raise _err(source, unknown[0], f"unknown section (allowed: {', '.join(_SECTIONS)})")
+    for name in _SECTIONS:
+        if name in data and not isinstance(data[name], dict):
+            raise _err(source, name, "must be a table ([name] ...)")
+    head = data.get("sweep", {})
+    for key in sorted(set(head) - set(_SWEEP_KEYS)):
+        raise _err(source, f"sweep.{key}", f"unknown key (allowed: {', '.join(_SWEEP_KEYS)})")
+    models = _models()
+    if "model" not in head:
+        raise _err(source, "sweep.model", f"missing; name one of {', '.join(sorted(models))}")
+    model = head["model"]
+    if model not in models:
+        raise _err(source, "sweep.model", f"unknown model {model!r}; use one of {', '.join(sorted(models))}")
+    spec = models[model]
+    if "seed" not in head:
+        raise _err(source, "sweep.seed", "missing; give an integer >= 0 so that the sweep can be reproduced")
+    seed = _number(source, "sweep.seed", head["seed"], minimum=0, integer=True)
+    replicas = _number(source, "sweep.replicas", head.get("replicas", 1), minimum=1, integer=True)
+    retries = _number(source, "sweep.retries", head.get("retries", 1), minimum=0, integer=True)
+
+    structure = dict(spec.structure)
+    for key, value in data.get("structure", {}).items():
+        if key not in spec.structure:
+            raise _err(source, f"structure.{key}",
+                       f"unknown key for model {model!r} (allowed: {', '.join(spec.structure) or 'none'})")
+        default = spec.structure[key]
+        structure[key] = _number(source, f"structure.{key}", value, minimum=0, strict=True,
+                                 integer=isinstance(default, int))
+
+    raw_grid = data.get("grid", {})
+    allowed = tuple(spec.grid) + (PI_KEYS + ("D",) if spec.needs_pi else ())
+    grid = {}
+    for key, value in raw_grid.items():
+        if key not in allowed:
+            raise _err(source, f"grid.{key}", f"unknown key for model {model!r} (allowed: {', '.join(allowed)})")
+        integer = key == "N"
+        minimum = None if key == "Pi_minus_Pic" else 0
+        grid[key] = _axis(source, key, value, minimum=minimum, integer=integer)
+    if spec.needs_pi:
+        given = [k for k in PI_KEYS if k in grid]
+        if len(given) != 1:
+            raise _err(source, "grid.Pi", f"give exactly one of {', '.join(PI_KEYS)} (got {given or 'none'})")
+        if "D" not in grid:
+            raise _err(source, "grid.D", "missing; give the noise amplitude(s) D >= 0")
+
+    run = dict(RUN_DEFAULTS)
+    for key, value in data.get("run", {}).items():
+        if key not in RUN_DEFAULTS:
+            raise _err(source, f"run.{key}", f"unknown key (allowed: {', '.join(RUN_DEFAULTS)})")
+        run[key] = value
+    run["dt"] = _number(source, "run.dt", run["dt"], minimum=0, strict=True)
+    run["duration"] = _number(source, "run.duration", run["duration"], minimum=0, strict=True)
+    run["transient"] = _number(source, "run.transient", run["transient"], minimum=0)
+    run["save_every"] = _number(source, "run.save_every", run["save_every"], minimum=1, integer=True)
+    if run["integrator"] not in ("euler", "heun"):
+        raise _err(source, "run.integrator", f"must be 'euler' or 'heun', got {run['integrator']!r}")
+    if run["engine"] not in ("auto", "numpy", "numba"):
+        raise _err(source, "run.engine", f"must be 'auto', 'numpy' or 'numba', got {run['engine']!r}")
+    if run["duration"] < 2 * run["dt"] * run["save_every"]:
+        raise _err(source, "run.duration", f"{run['duration']} is shorter than two saved samples "
+                   f"(dt * save_every = {run['dt'] * run['save_every']})")
+
+    output = dict(OUTPUT_DEFAULTS)
+    for key, value in data.get("output", {}).items():
+        if key not in OUTPUT_DEFAULTS:
+            raise _err(source, f"output.{key}", f"unknown key (allowed: {', '.join(OUTPUT_DEFAULTS)})")
+        default = OUTPUT_DEFAULTS[key]
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise _err(source, f"output.{key}", f"expected true or false, got {value!r}")
+        else:
+            value = _number(source, f"output.{key}", value, minimum=0 if key == "segment" else 1,
+                            integer=isinstance(default, int))
+        output[key] = value
+    if output["segment"] > run["duration"]:
+        raise _err(source, "output.segment", f"Welch segment {output['segment']} is longer than the run "
+                   f"duration {run['duration']}")
+    name = head.get("name", Path(source).stem if source != "<string>" else "sweep")
+    sweep = Sweep(name=str(name), model=model, seed=seed, replicas=replicas, structure=structure, grid=grid,
+                  run=run, output=output, retries=retries, description=str(head.get("description", "")),
+                  source=source)
+    for point in _points(sweep):  # resolve every grid point once, so that bad ones fail now
+        _resolve(sweep, point)
+    return sweep
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and validate a sweep file (TOML). Raises ParameterError on a bad file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read the sweep file ({exc.strerror}); check the path") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"{path}: not valid TOML ({exc})") from None
+    return parse_sweep(data, source=str(path))
+
+
+def _points(sweep: Sweep):
+    keys = list(sweep.grid)
+    for values in product(*(sweep.grid[k] for k in keys)):
+        yield dict(zip(keys, values))
+
+
+def _resolve(sweep: Sweep, point: dict) -> dict:
+    spec = _models()[sweep.model]
+    full = dict(sweep.structure)
+    full.update(point)
+    if spec.resolve is not None:
+        try:
+            full = spec.resolve(full)
+        except ParameterError as exc:
+            raise ParameterError(f"{sweep.source}: grid point {point}: {exc}") from None
+    return full
+
+
+def _digest(obj) -> str:
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=float)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def task_seed(sweep_seed: int, params: dict, replica: int) -> int:
+    """The seed of one task: a 63-bit integer from ``SeedSequence(sweep_seed, spawn_key=(hash(params), replica))``.
+
+    It depends only on the sweep seed, the task's physical parameters (a SHA-256 of their canonical
+    JSON) and the replica number, never on the order or place the tasks run.
+    """
+    words = [int(params_hash, 16) for params_hash in _chunks(_digest(params)[:32], 8)]
+    sequence = np.random.SeedSequence(int(sweep_seed), spawn_key=(*words, int(replica)))
+    return int(sequence.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def _chunks(text: str, size: int):
+    return [text[i:i + size] for i in range(0, len(text), size)]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``func(params, seed=seed, **kwargs)`` reduced to observables and curves.
+
+    Attributes
+    ----------
+    task_id : str
+        Stable identifier (hash of everything that determines the result).
+    index : int
+        Position in the sweep (rows of the merged table follow it).
+    params : dict
+        The row's parameter columns (scalars).
+    seed : int
+    func : callable
+        Module-level function ``func(params, *, seed, **kwargs) -> {"observables", "curves"}``.
+    kwargs : dict
+        Extra keyword arguments (run settings, output wishes).
+    """
+
+    task_id: str
+    index: int
+    params: dict
+    seed: int
+    func: Callable
+    kwargs: dict = field(default_factory=dict)
+
+
+def expand_tasks(sweep: Sweep) -> list[Task]:
+    """All tasks of a sweep: grid points (in file order, last key fastest) x replicas."""
+    spec = _models()[sweep.model]
+    tasks = []
+    for point in _points(sweep):
+        physical = _resolve(sweep, point)
+        # seeds and ids hash the parameters exactly as written (not derived floats such as an
+        # eigenvalue), so that every machine computes the same ones
+        given = {"model": sweep.model, "structure": sweep.structure, "point": point}
+        for replica in range(sweep.replicas):
+            seed = task_seed(sweep.seed, given, replica)
+            task_id = _digest({**given, "replica": replica, "seed": seed, "run": sweep.run,
+                               "output": sweep.output})[:16]
+            params = {"model": sweep.model, **physical, "replica": replica}
+            tasks.append(Task(task_id=task_id, index=len(tasks), params=params, seed=seed, func=spec.task,
+                              kwargs={"run": sweep.run, "output": sweep.output}))
+    return tasks
+
+
+def _execute(task: Task, retries: int) -> dict:
+    """Run one task with up to ``retries`` retries; never raises for an ordinary exception."""
+    errors = []
+    start_wall, start_cpu = time.perf_counter(), time.process_time()
+    for attempt in range(1, retries + 2):
+        try:
+            point = {k: v for k, v in task.params.items() if k not in ("model", "replica")}
+            out = task.func(point, seed=task.seed, **task.kwargs)
+            status, error = "ok", ""
+            break
+        except Exception as exc:  # recorded in the table, never swallowed
+            errors.append(f"{type(exc).__name__}: {exc}")
+            logger.debug("task %s attempt %d failed:\n%s", task.task_id, attempt, traceback.format_exc())
+            out, status, error = {}, "failed", errors[-1]
+    return {"task_id": task.task_id, "status": status, "error": error, "attempts": attempt,
+            "observables": dict(out.get("observables", {})), "curves": dict(out.get("curves", {})),
+            "wall_s": time.perf_counter() - start_wall, "cpu_s": time.process_time() - start_cpu,
+            "host": os.uname().nodename, "pid": os.getpid()}
+
+
+def _task_row(task: Task, result: dict) -> pd.DataFrame:
+    row = {"task_id": task.task_id, "index": task.index, **task.params, "seed": task.seed,
+           "status": result["status"], "error": result["error"], "attempts": result["attempts"]}
+    row.update(result["observables"])
+    row.update({"wall_s": result["wall_s"], "cpu_s": result["cpu_s"], "host": result["host"]})
+    return pd.DataFrame([row])
+
+
+def _write_result(tasks_dir: Path, task: Task, result: dict) -> None:
+    if result["status"] == "ok":
+        for name, curve in result["curves"].items():
+            frame = pd.DataFrame({"task_id": task.task_id, **{k: np.asarray(v) for k, v in curve.items()}})
+            atomic_write(tasks_dir / f"{task.task_id}.{name}.parquet", lambda tmp: frame.to_parquet(tmp, index=False))
+        stale = tasks_dir / f"{task.task_id}.failed.parquet"
+        target = tasks_dir / f"{task.task_id}.parquet"  # written last: the "finished" marker
+    else:
+        stale, target = None, tasks_dir / f"{task.task_id}.failed.parquet"
+    row = _task_row(task, result)
+    atomic_write(target, lambda tmp: row.to_parquet(tmp, index=False))
+    if stale is not None and stale.exists():
+        stale.unlink()
+
+
+@dataclass
+class SweepResult:
+    """What a run did.
+
+    Attributes
+    ----------
+    table : DataFrame
+        The merged tidy table (one row per task, in sweep order).
+    curves : dict[str, DataFrame]
+        One long table per curve family (``task_id`` + the curve's columns).
+    n_tasks, n_skipped, n_run, n_failed : int
+        Tasks in the sweep, found finished before the run, run now, and failed after retries.
+    outdir : Path
+    """
+
+    table: pd.DataFrame
+    curves: dict
+    n_tasks: int
+    n_skipped: int
+    n_run: int
+    n_failed: int
+    outdir: Path
+
+
+def open_client(*, scheduler: str | None = None, workers: int | None = None):
+    """A Dask client: to ``scheduler`` (``tcp://host:8786``) or a new local cluster.
+
+    The local cluster has ``workers`` processes (default: this machine's cores) of one thread each,
+    no dashboard, quiet logs. The caller closes the client (and its cluster) when done.
+    """
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise ParameterError(f"cannot reach the Dask scheduler at {scheduler} ({exc}); check the address "
+                                 "and that the scheduler is running") from None
+    n = workers or os.cpu_count() or 1
+    with dask.config.set({"distributed.worker.daemon": False}):
+        # no dashboard, and its HTTP server on a free port: other clusters may hold 8787
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR,
+                               scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
+    return Client(cluster)
+
+
+def run_tasks(tasks: list[Task], outdir: str | os.PathLike, *, client=None, serial: bool = False,
+              retries: int = 1, progress: bool | None = None, desc: str = "tasks") -> SweepResult:
+    """Run tasks, writing each one to ``OUTDIR/tasks/`` as it finishes, skipping finished ones.
+
+    Parameters
+    ----------
+    tasks : list of Task
+    outdir : path
+    client : distributed.Client, optional
+        Where to run; required unless ``serial``.
+    serial : bool
+        Run in this process, in order (for tests and debugging).
+    retries : int
+        Retries of a failing task before it is reported as failed.
+    progress : bool, optional
+        Show a progress bar over tasks (default: when stderr is a terminal).
+
+    Returns
+    -------
+    SweepResult
+        Also written: ``OUTDIR/results.parquet`` and one ``OUTDIR/<curve>.parquet`` per curve family.
+    """
+    from hexbug_tracking.cli import progress as progress_bar
+
+    outdir = Path(outdir)
+    tasks_dir = outdir / "tasks"
+    tasks_dir.mkdir(parents=True, exist_ok=True)
+    todo = [t for t in tasks if not (tasks_dir / f"{t.task_id}.parquet").exists()]
+    n_skipped = len(tasks) - len(todo)
+    disable = None if progress is None else not progress
+    bar = progress_bar(total=len(tasks), initial=n_skipped, desc=desc, disable=disable, unit="task")
+    try:
+        if serial or not todo:
+            for task in todo:
+                _write_result(tasks_dir, task, _execute(task, retries))
+                bar.update(1)
+        else:
+            _run_distributed(client, todo, tasks_dir, retries, bar)
+    finally:
+        bar.close()
+    return _merge(tasks, outdir, n_skipped=n_skipped, n_run=len(todo))
+
+
+def _run_distributed(client, todo, tasks_dir, retries, bar) -> None:
+    from distributed import as_completed
+
+    if client is None:
+        raise ParameterError("run_tasks needs a Dask client unless serial=True")
+    by_key = {}
+    futures = []
+    for task in todo:
+        future = client.submit(_execute, task, retries, key=f"hexbug-task-{task.task_id}", pure=False)
+        by_key[future.key] = task
+        futures.append(future)
+    try:
+        for future in as_completed(futures):
+            task = by_key[future.key]
+            if future.status == "finished":
+                result = future.result()
+            else:  # the worker died or the task could not be run: report it, do not drop it
+                exc = future.exception()
+                result = {"task_id": task.task_id, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                          "attempts": retries + 1, "observables": {}, "curves": {}, "wall_s": np.nan,
+                          "cpu_s": np.nan, "host": ""}
+            _write_result(tasks_dir, task, result)
+            bar.update(1)
+            future.release()
+    finally:
+        client.cancel([f for f in futures if not f.done()])
+
+
+def _merge(tasks: list[Task], outdir: Path, *, n_skipped: int, n_run: int) -> SweepResult:
+    tasks_dir = outdir / "tasks"
+    rows, curves = [], {}
+    for task in tasks:
+        done = tasks_dir / f"{task.task_id}.parquet"
+        failed = tasks_dir / f"{task.task_id}.failed.parquet"
+        if done.exists():
+            rows.append(pd.read_parquet(done))
+            for path in sorted(tasks_dir.glob(f"{task.task_id}.*.parquet")):
+                name = path.name[len(task.task_id) + 1:-len(".parquet")]
+                if name != "failed":
+                    curves.setdefault(name, []).append(pd.read_parquet(path))
+        elif failed.exists():
+            rows.append(pd.read_parquet(failed))
+    table = pd.concat(rows, ignore_index=True) if rows else pd.DataFrame()
+    if len(table):
+        table = table.sort_values("index", kind="stable").reset_index(drop=True)
+    merged = {name: pd.concat(parts, ignore_index=True) for name, parts in curves.items()}
+    atomic_write(outdir / "results.parquet", lambda tmp: table.to_parquet(tmp, index=False))
+    for name, frame in merged.items():
+        atomic_write(outdir / f"{name}.parquet", lambda tmp, f=frame: f.to_parquet(tmp, index=False))
+    n_failed = int((table["status"] != "ok").sum()) if len(table) else 0
+    return SweepResult(table=table, curves=merged, n_tasks=len(tasks), n_skipped=n_skipped, n_run=n_run,
+                       n_failed=n_failed, outdir=outdir)
+
+
+def run_sweep(sweep: Sweep | str | os.PathLike, outdir: str | os.PathLike, *, client=None,
+              scheduler: str | None = None, workers: int | None = None, serial: bool = False,
+              progress: bool | None = None) -> SweepResult:
+    """Run a sweep (a :class:`Sweep` or the path of a sweep file) into ``outdir``.
+
+    Parameters
+    ----------
+    sweep : Sweep or path
+    outdir : path
+        Output folder: ``results.parquet``, one Parquet per curve family, ``tasks/``, ``sweep.json``.
+    client : distributed.Client, optional
+        An open client to use (not closed here).
+    scheduler : str, optional
+        Address of an existing Dask scheduler, e.g. ``tcp://host:8786``.
+    workers : int, optional
+        Worker processes of the local cluster (default: the machine's cores); ``0`` runs serially.
+    serial : bool
+        Run in this process.
+    progress : bool, optional
+        Progress bar over tasks.
+
+    Returns
+    -------
+    SweepResult
+    """
+    if not isinstance(sweep, Sweep):
+        sweep = load_sweep(sweep)
+    if workers is not None and workers < 0:
+        raise ParameterError(f"--workers must be >= 0 (0 = serial), got {workers}")
+    serial = serial or workers == 0
+    outdir = Path(outdir)
+    tasks = expand_tasks(sweep)
+    outdir.mkdir(parents=True, exist_ok=True)
+    description = {"name": sweep.name, "model": sweep.model, "seed": sweep.seed, "replicas": sweep.replicas,
+                   "structure": sweep.structure, "grid": sweep.grid, "run": sweep.run, "output": sweep.output,
+                   "source": sweep.source, "n_tasks": len(tasks)}
+    atomic_write(outdir / "sweep.json", lambda tmp: Path(tmp).write_text(json.dumps(description, indent=1)))
+    own_client = None
+    if not serial and client is None:
+        pending = [t for t in tasks if not (outdir / "tasks" / f"{t.task_id}.parquet").exists()]
+        if pending:
+            client = own_client = open_client(scheduler=scheduler, workers=workers)
+    try:
+        return run_tasks(tasks, outdir, client=client, serial=serial, retries=sweep.retries, progress=progress,
+                         desc=sweep.name)
+    finally:
+        if own_client is not None:
+            cluster = own_client.cluster
+            own_client.close()
+            if cluster is not None and scheduler is None:
+                cluster.close()
+
+
+def read_results(outdir: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
+    """The merged table and curve families of a finished sweep folder."""
+    outdir = Path(outdir)
+    path = outdir / "results.parquet"
+    if not path.exists():
+        raise ParameterError(f"{outdir}: no results.parquet; run the sweep first")
+    curves = {p.stem: pd.read_parquet(p) for p in sorted(outdir.glob("*.parquet")) if p.stem != "results"}
+    return pd.read_parquet(path), curves
