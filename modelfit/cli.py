@@ -15,6 +15,7 @@ COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
     "hexbug_tracking.commands.analyze",
     "modelfit.commands.simulate",
+    "modelfit.commands.simulate",
     "modelfit.commands.scene",
     "modelfit.commands.sweep",
     "modelfit.commands.demo",
