@@ -15,7 +15,6 @@ COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
     "hexbug_tracking.commands.analyze",
     "modelfit.commands.simulate",
-    "modelfit.commands.simulate",
     "modelfit.commands.scene",
     "modelfit.commands.sweep",
     "modelfit.commands.demo",
