@@ -143,6 +143,7 @@ def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
 
     network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"])
     n_transient, n_total = _steps(run)
+    n_total = -(-n_total // run["save_every"]) * run["save_every"]  # whole saved samples
     traj = simulate_ladder(network, pi=point["Pi"], noise=point["D"], dt=run["dt"], n_steps=n_total,
                            save_every=run["save_every"], seed=seed, integrator=run["integrator"],
                            engine=run["engine"])

@@ -103,7 +103,7 @@ def test_smoke_local_cluster_equals_serial(client, tmp_path):
     assert serial.n_tasks == dist.n_tasks == sweep.n_tasks == 6
     assert (serial.table["status"] == "ok").all() and (dist.table["status"] == "ok").all()
     pd.testing.assert_frame_equal(_observables(serial.table), _observables(dist.table), check_exact=True)
-    assert set(serial.curves) == set(dist.curves) == {"spectrum", "density"}
+    assert set(serial.curves) == set(dist.curves) == {"spectrum", "modes"}
     for name in serial.curves:
         pd.testing.assert_frame_equal(serial.curves[name], dist.curves[name], check_exact=True)
     # the merged files hold the same as the returned tables
@@ -111,7 +111,7 @@ def test_smoke_local_cluster_equals_serial(client, tmp_path):
     pd.testing.assert_frame_equal(_observables(table), _observables(dist.table), check_exact=True)
     # replicas differ (their own seeds), grid points are in file order
     assert table["seed"].nunique() == len(table)
-    assert list(table["Pi_over_omega2"]) == [0.9, 0.9, 2.0, 2.0, 5.0, 5.0]
+    assert list(table["Pi_over_omega2"]) == [0.9, 0.9, 2.5, 2.5, 4.17, 4.17]
 
 
 def test_smoke_cli_one_worker_equals_serial(tmp_path, capsys):
@@ -139,6 +139,26 @@ def test_smoke_physics_free_rotational_diffusion(tmp_path):
     # so ~T / 2 = 2000 independent looks: relative error sqrt((1 - p) / (p 2000)) ~ 0.07; 4 sigma
     assert np.allclose(density, 1 / (2 * np.pi), rtol=0.3)
     assert density.sum() * 2 * np.pi / 12 == pytest.approx(1.0, rel=1e-12)
+
+
+def test_ladder_reduction_at_zero_coupling(tmp_path):
+    """At Pi = 0 the N polarities diffuse independently: <M_perp^2> = 1/(2N) and every mode gets
+    the equipartition value <a_k^2> = 1/(2N); sum_k a_k^2 = 1 in every frame (Parseval)."""
+    sweep = sw.parse_sweep({"sweep": {"model": "ladder", "seed": 11}, "grid": {"Pi": 0.0, "D": 0.1},
+                            "run": {"dt": 0.05, "duration": 5000.0, "save_every": 10},
+                            "output": {"modes": True}})
+    result = sw.run_sweep(sweep, tmp_path, serial=True)
+    row = result.table.iloc[0]
+    n = 24
+    # M_perp decorrelates over 1/D = 10: ~ T / (2 tau) = 250 independent values, relative error of
+    # <M_perp^2> ~ sqrt(2 / 250) = 0.09, of its square root ~ 0.045: 4.5 sigma
+    assert row["rms_M_perp"] == pytest.approx(1 / np.sqrt(2 * n), rel=0.2)
+    assert row["rms_M_par"] == pytest.approx(1 / np.sqrt(2 * n), rel=0.2)
+    modes = result.curves["modes"]
+    assert len(modes) == 2 * n and modes["polarity_ms"].sum() == pytest.approx(1.0, rel=1e-12)
+    assert row["a1_ms"] == modes["polarity_ms"].iloc[0]
+    assert modes["polarity_ms"].mean() == pytest.approx(1 / (2 * n), rel=1e-12)
+    assert row["regime"] == "disordered"
 
 
 # ----------------------------------------------------------------------------- seeds and grid
