@@ -25,8 +25,8 @@ __all__ = ["PSDResult", "PeakResult", "welch_psd", "find_peak", "regime_label",
            "integrated_autocorrelation_time", "count_reversals",
            "PEAK_MIN_PROMINENCE", "ORDER_SIGMAS", "ORDER_MIN_RATIO", "MIN_REVERSALS"]
 
-#: A peak must stand this many times above the lowest point of the spectrum below its frequency.
-PEAK_MIN_PROMINENCE = 3.0
+#: A peak must stand this many times above the mean spectrum below half its frequency.
+PEAK_MIN_PROMINENCE = 4.0
 #: "Ordered" when rms M_perp exceeds the random level 1/sqrt(2N) by this many sampling errors ...
 ORDER_SIGMAS = 3.0
 #: ... and by at least this factor (i.e. <M_perp^2> at least twice the random value).
@@ -79,8 +79,8 @@ class PeakResult:
     bin_frequency : float or None
         Frequency of the largest interior bin.
     prominence : float or None
-        Peak value over the lowest value of the spectrum between the first nonzero frequency and
-        the peak (1 when the maximum is at the lowest frequency).
+        Peak value over the mean of the spectrum from the first nonzero frequency to half the
+        peak's (1 when the maximum is at the lowest frequency).
     reason : str
         How the peak was found, or why there is none.
     """
@@ -106,8 +106,12 @@ def welch_psd(x, *, fs: float, nperseg: int | None = None) -> PSDResult:
     fs : float
         Sampling rate, samples per time unit.
     nperseg : int, optional
-        Segment length in samples; default the power of two nearest to ``T / 4`` (at least 16,
-        at most T), i.e. about seven half-overlapping segments.
+        Segment length in samples. Default ``T // 4`` (seven half-overlapping segments) up to
+        T = 32768, then ``max(8192, T // 16)``; at least 16 and at most T. Seven segments keep the
+        false-peak rate of :func:`find_peak` low: for Ornstein-Uhlenbeck noise (correlation time
+        20-200 samples, T = 4096) under 2 % of records show a peak, against 12-25 % with three
+        segments (200 seeds each). The price is resolution: the series should span at least
+        about eight periods of the oscillation looked for.
 
     Returns
     -------
@@ -122,7 +126,7 @@ def welch_psd(x, *, fs: float, nperseg: int | None = None) -> PSDResult:
         raise ParameterError(f"the sampling rate must be positive, got {fs}")
     n = len(x)
     if nperseg is None:
-        nperseg = int(2 ** np.round(np.log2(max(n / 4, 1))))
+        nperseg = n // 4 if n <= 32768 else max(8192, n // 16)
         nperseg = min(n, max(16, nperseg))
     nperseg = int(nperseg)
     if not 8 <= nperseg <= n:
@@ -131,6 +135,8 @@ def welch_psd(x, *, fs: float, nperseg: int | None = None) -> PSDResult:
     with np.errstate(under="ignore"):
         freq, psd = signal.welch(x, fs=fs, window="hann", nperseg=nperseg, noverlap=noverlap,
                                  detrend="constant", scaling="density")
+    if _is_constant(x):  # rounding noise of a constant series is not a spectrum
+        psd = np.zeros_like(psd)
     n_segments = 1 + (n - nperseg) // (nperseg - noverlap)
     return PSDResult(frequency=freq, psd=psd, window="hann", nperseg=nperseg, noverlap=noverlap,
                      n_segments=int(n_segments), detrend="constant (mean removed per segment)",
@@ -147,8 +153,9 @@ def find_peak(frequency, psd, *, min_prominence: float = PEAK_MIN_PROMINENCE) ->
 
     The zero-frequency bin and the last (Nyquist) bin are not interior. There is no peak when
     the interior maximum is the lowest nonzero frequency, or when it stands less than
-    ``min_prominence`` times above the lowest value between it and the lowest frequency (the
-    spectrum is then largest at the lowest frequencies, up to noise).
+    ``min_prominence`` times above the mean of the spectrum over the nonzero frequencies up to
+    half its own (bins ``1 .. k // 2``): the spectrum is then largest at the lowest frequencies,
+    up to noise.
 
     Parameters
     ----------
@@ -170,12 +177,13 @@ def find_peak(frequency, psd, *, min_prominence: float = PEAK_MIN_PROMINENCE) ->
     if k == 1:
         return PeakResult(None, None, None, None, 1.0,
                           "no peak: the spectrum is largest at the lowest frequency")
-    low = float(np.min(p[1:k]))
+    low = float(np.mean(p[1:max(2, k // 2 + 1)]))
     prominence = float(p[k] / max(low, p[k] * 1e-12))
     if prominence < min_prominence:
         return PeakResult(None, None, None, float(f[k]), prominence,
                           f"no peak: the maximum at {f[k]:.4g} stands only {prominence:.2f} x above the "
-                          f"spectrum below it (< {min_prominence}); the spectrum is largest at low frequencies")
+                          f"spectrum below half its frequency (< {min_prominence}); the spectrum is largest "
+                          "at low frequencies")
     half = 0.5 * p[k]
     lo, hi = k, k
     while lo > 1 and p[lo - 1] >= half:
@@ -199,14 +207,19 @@ def find_peak(frequency, psd, *, min_prominence: float = PEAK_MIN_PROMINENCE) ->
     return PeakResult(centre, 2 * np.pi * centre, sigma, float(f[k]), prominence, reason)
 
 
+def _is_constant(x) -> bool:
+    """True when ``x`` varies by no more than floating-point rounding of its values."""
+    return bool(np.ptp(x) <= 1e-12 * max(float(np.max(np.abs(x))), np.finfo(float).tiny))
+
+
 def integrated_autocorrelation_time(x) -> float:
     """Integrated autocorrelation time ``1 + 2 sum rho(lag)`` in samples (sum up to the first
     lag where the autocorrelation is not positive); 1 for a constant series."""
     x = np.asarray(x, dtype=float)
+    if len(x) < 3 or _is_constant(x):
+        return 1.0
     x = x - x.mean()
     var = float(np.dot(x, x))
-    if var == 0 or len(x) < 3:
-        return 1.0
     n = len(x)
     spec = np.fft.rfft(x, 2 * n)
     acf = np.fft.irfft(spec * np.conj(spec))[: n // 2] / var
