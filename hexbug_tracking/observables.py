@@ -352,6 +352,18 @@ def _longest_finite_run(values) -> tuple[int, int]:
     return int(starts[i]), int(stops[i])
 
 
+def _time_unit(attrs: dict) -> str:
+    """Unit of the ``time`` column: ``attrs["time_unit"]`` when given; model time units for a
+    simulation (``units == "model"`` or ``source == "simulation"``: time is in gamma/k even when
+    x, y are in pixels); else seconds (a video)."""
+    if attrs.get("time_unit"):
+        return str(attrs["time_unit"])
+    if str(attrs.get("units", "")).lower().startswith("model") or \
+            str(attrs.get("source", "")).lower().startswith("simulation"):
+        return "model time unit"
+    return "s"
+
+
 @dataclass(eq=False)
 class Analysis:
     """Everything :func:`analyze_tracks` measures.
@@ -416,7 +428,7 @@ def analyze_tracks(table: pd.DataFrame, *, width: int | None = None, length: int
     prestretch : float
         ``alpha`` of the ladder whose modes are used when ``modes`` is not given.
     nperseg : int, optional
-        Welch segment length in frames (default: a power of two near a quarter of the series).
+        Welch segment length in frames (default: see :func:`~hexbug_tracking.spectrum.welch_psd`).
     max_gap : int
         Longest run of dropped frames filled by interpolation before the spectrum.
     min_seen_fraction : float
@@ -499,8 +511,7 @@ def analyze_tracks(table: pd.DataFrame, *, width: int | None = None, length: int
     increments = np.angle(np.exp(1j * np.diff(theta[start:stop], axis=0)))
     regime = regime_label(seg_perp, n_nodes=n, peak=peak, angular_increments=increments)
 
-    units = attrs.get("units", "px")
-    time_unit = "model time unit" if str(units).lower().startswith("model") else "s"
+    time_unit = _time_unit(attrs)
     n_frames_total = len(frames)
     summary = {
         "n_nodes": n, "width": width_, "length": length_,

@@ -336,3 +336,14 @@ def test_mode_projections_without_any_complete_frame_are_rescaled():
     assert s["mode_frames_policy"].startswith("no complete frame")
     assert s["n_mode_frames"] == 300
     assert s["polarity_projection_sum"] == pytest.approx(1.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("attrs, unit", [({}, "s"), ({"units": "model"}, "model time unit"),
+                                         ({"units": "px", "source": "simulation"}, "model time unit"),
+                                         ({"time_unit": "ms"}, "ms")],
+                         ids=["video", "simulation_model_units", "simulation_in_pixels", "explicit"])
+def test_frequency_unit_follows_the_table(attrs, unit):
+    table = _synthetic("frozen", t_=60)
+    table.attrs.update(attrs)
+    s = analyze_tracks(table).summary
+    assert s["time_unit"] == unit and s["frequency_unit"] == f"cycles per {unit}"

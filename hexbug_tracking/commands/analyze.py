@@ -33,7 +33,7 @@ def register(subparsers) -> None:
                    help="alpha of the ladder whose normal modes are used (default: the file's "
                         "parameters.prestretch, else 1.28)")
     p.add_argument("--nperseg", type=int, default=None,
-                   help="Welch segment length in frames (default: power of two near a quarter of the series)")
+                   help="Welch segment length in frames (default: a quarter of the series, i.e. seven half-overlapping segments)")
     p.add_argument("--max-gap", type=int, default=MAX_GAP_FRAMES,
                    help=f"longest run of dropped frames interpolated before the spectrum (default {MAX_GAP_FRAMES})")
     p.add_argument("--min-seen", type=float, default=MIN_SEEN_FRACTION,
