@@ -33,9 +33,10 @@ _FLOAT_COLUMNS = ("time", "x", "y", "theta")
 
 #: Metadata keys the suite reads (all optional): ``fps`` (frames per time unit), ``width``,
 #: ``length`` (W, L), ``units`` ("px" and seconds for videos, "model" for simulations),
+#: ``time_unit`` ("s" for videos, "model" for simulations: gamma/k),
 #: ``source``, ``parameters`` (dict), ``software_version``, ``reference_positions`` (N x 2 list,
 #: in the units of x, y; exact for simulations), ``px_per_la`` (camera scale of a rendered scene).
-METADATA_KEYS = ("fps", "width", "length", "units", "source", "parameters", "software_version",
+METADATA_KEYS = ("fps", "width", "length", "units", "time_unit", "source", "parameters", "software_version",
                  "reference_positions", "px_per_la")
 _PARQUET_KEY = b"hexbug"
 
@@ -64,6 +65,9 @@ def atomic_write(path: str | os.PathLike, write) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; outputs get the usual permissions
     try:
         write(tmp)
         os.replace(tmp, path)
