@@ -230,6 +230,7 @@ class ImagingChain:
             if e["jitter"] > 0:
                 gain = gain + e["jitter"] * effect_rng(self.seed, "flicker", k).standard_normal(len(t))
             self.flicker = gain.astype(np.float32)
+        self._q_buf = None
         self._noise_buf = None
         if "sensor_noise" in names:
             self._noise_buf = np.empty((h, w, 3), np.float32)
@@ -308,7 +309,11 @@ class ImagingChain:
 
     def finish(self, image: np.ndarray) -> np.ndarray:
         """Quantize to uint8 (rounding, clipped to 0..255), then the lossy compression round trip."""
-        out = np.clip(image + 0.5, 0, 255).astype(np.uint8)
+        if self._q_buf is None or self._q_buf.shape != image.shape:
+            self._q_buf = np.empty(image.shape, np.float32)
+        np.add(image, np.float32(0.5), out=self._q_buf)
+        np.clip(self._q_buf, 0, 255, out=self._q_buf)
+        out = self._q_buf.astype(np.uint8)
         for _, e in _named(self.effects, "compression"):
             import cv2
 

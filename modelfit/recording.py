@@ -204,6 +204,10 @@ class SceneVideo:
 
     def get_float_frame(self, i: int) -> np.ndarray:
         """Frame ``i`` before quantization: (H, W, 3) float32 grey levels (a fresh array)."""
+        return self._float_frame(i).copy()
+
+    def _float_frame(self, i: int) -> np.ndarray:
+        """Frame ``i`` before quantization, possibly in the reused internal buffer."""
         i = int(i)
         if not 0 <= i < len(self):
             raise VideoError(f"frame {i} is out of range; the scene has {len(self)} frames")
@@ -215,13 +219,13 @@ class SceneVideo:
                 acc += self._draw(sub_p[s], sub_t[s], drawn & np.all(np.isfinite(sub_p[s]), axis=1))
             image = acc / np.float32(len(sub_p))
         else:
-            image = self._draw(self.positions[i], self.theta[i], drawn).copy()
+            image = self._draw(self.positions[i], self.theta[i], drawn)
         self.chain.occlude(image, i, self.positions[i])
         return self.chain.optics(image, i)
 
     def get_frame(self, i: int) -> np.ndarray:
         """Frame ``i``: (H, W, 3) uint8 BGR."""
-        return self.chain.finish(self.get_float_frame(i))
+        return self.chain.finish(self._float_frame(i))
 
     def truth(self) -> pd.DataFrame:
         """The ground truth as a tracks table (plus ``visible``; ``shake_dx``, ``shake_dy`` with camera shake).

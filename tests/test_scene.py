@@ -369,3 +369,55 @@ def test_scene_command(tmp_path, capsys):
     with pytest.raises(SceneError, match="--frames"):
         args.frames = 0
         args.func(args)
+
+
+# ----------------------------------------------------------------------------- committed scenes and sample
+
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE_FILES = sorted((ROOT / "scenes").glob("*.toml")) + [ROOT / "sample_data" / "sample_scene.toml"]
+
+
+@pytest.mark.parametrize("path", SCENE_FILES, ids=lambda p: p.name)
+def test_committed_scene_files_load(path):
+    scene = load_scene(path)
+    assert scene.n_frames == 301 and scene.structure["width"] == 2 and scene.structure["length"] == 12
+    assert scene.dynamics["Pi"] / 0.012713 == pytest.approx(4.17, rel=1e-3)
+
+
+def test_hard_scene_hides_node_7_for_twelve_frames():
+    video, _ = scene_video(load_scene(ROOT / "scenes" / "hard.toml"), frames=45)
+    hidden = np.flatnonzero(~video.visible[:, 7])
+    assert hidden.tolist() == list(range(30, 42)) and video.visible[:, np.arange(24) != 7].all()
+
+
+def test_sample_recording_matches_its_scene_file():
+    """The committed truth is what ``hexbug scene sample_data/sample_scene.toml`` makes (first frames)."""
+    folder = ROOT / "sample_data" / "sample_scene"
+    truth = read_tracks(folder / "truth.parquet")
+    assert truth["frame"].nunique() == 301 and truth.attrs["fps"] == 30.0
+    assert resolve(load_scene(folder / "scene_resolved.toml")) == resolve(load_scene(SCENE_FILES[-1]))
+    video, motion = scene_video(load_scene(SCENE_FILES[-1]), frames=3)
+    again = video.truth()
+    assert np.array_equal(again[["x", "y", "theta"]].to_numpy(), truth.iloc[:72][["x", "y", "theta"]].to_numpy())
+    # the oscillation regime: the transverse polarization reverses within the 10 s
+    data = np.load(folder / "trajectory.npz")
+    m_perp = np.sin(data["theta"]).mean(axis=1)
+    assert m_perp.max() > 0.4 and m_perp.min() < -0.4
+    import cv2
+
+    cap = cv2.VideoCapture(str(folder / "video.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 301
+    ok, first = cap.read()
+    # mp4v is lossy (and shifts dark greys by a few levels): compare the pictures, not the bytes
+    a, b = first.astype(float).mean(axis=-1), video.get_frame(0).astype(float).mean(axis=-1)
+    assert ok and np.corrcoef(a.ravel(), b.ravel())[0, 1] > 0.98 and np.abs(a - b).mean() < 5.0
+
+
+@pytest.mark.slow
+def test_sample_recording_regenerates_bit_for_bit(tmp_path):
+    folder = ROOT / "sample_data" / "sample_scene"
+    paths = make_scene(SCENE_FILES[-1], tmp_path, progress=False)
+    pd.testing.assert_frame_equal(read_tracks(paths["truth"]), read_tracks(folder / "truth.parquet"))
+    assert np.array_equal(np.load(paths["trajectory"])["u"], np.load(folder / "trajectory.npz")["u"])
