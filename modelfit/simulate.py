@@ -65,7 +65,7 @@ DEFAULT_SPACING_LA = 10.0
 #: ``dt * omega_max^2`` must stay below this for both explicit schemes.
 STABILITY_LIMIT = 2.0
 _STABILITY_RTOL = 1e-9
-_DENSE_EIG_MAX = 2000
+_DENSE_EIG_MAX = 400
 _INTEGRATORS = ("euler", "heun")
 _ENGINES = ("auto", "numba", "numpy")
 
