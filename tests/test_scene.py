@@ -421,3 +421,43 @@ def test_sample_recording_regenerates_bit_for_bit(tmp_path):
     paths = make_scene(SCENE_FILES[-1], tmp_path, progress=False)
     pd.testing.assert_frame_equal(read_tracks(paths["truth"]), read_tracks(folder / "truth.parquet"))
     assert np.array_equal(np.load(paths["trajectory"])["u"], np.load(folder / "trajectory.npz")["u"])
+
+
+def _circle_fit_centre(image, guess, radius):
+    """Centre of a ring from its outer edge: half-level crossings along rays between the springs,
+    then an algebraic (Kasa) circle fit. Independent of the renderer's code."""
+    from scipy.ndimage import map_coordinates
+
+    grey = image.astype(float).mean(axis=-1)
+    outside = 32.0
+    half = 0.5 * (235.0 + outside)
+    pts = []
+    for quadrant in (45, 135, 225, 315):
+        for a in np.deg2rad(quadrant + np.linspace(-25, 25, 11)):
+            r = np.arange(radius - 2.0, radius + 2.0, 0.02)
+            xs, ys = guess[0] + r * np.cos(a), guess[1] + r * np.sin(a)
+            prof = map_coordinates(grey, [ys, xs], order=1)
+            k = np.flatnonzero((prof[:-1] >= half) & (prof[1:] < half))[-1]
+            f = (prof[k] - half) / (prof[k] - prof[k + 1])
+            rr = r[k] + f * (r[k + 1] - r[k])
+            pts.append([guess[0] + rr * np.cos(a), guess[1] + rr * np.sin(a)])
+    pts = np.array(pts)
+    a_mat = np.column_stack([2 * pts, np.ones(len(pts))])
+    sol = np.linalg.lstsq(a_mat, (pts ** 2).sum(axis=1), rcond=None)[0]
+    return sol[:2]
+
+
+def test_truth_matches_ring_centres_measured_in_the_written_frames():
+    """End to end: ring centres fitted in the 8-bit frames of a clean 8 px/cm scene, within 0.05 px."""
+    scene = small(camera={"resolution": [480, 240], "px_per_cm": 8.0})
+    video = scene_video(scene, frames=2)[0]
+    truth = video.truth()
+    errs = []
+    for f in range(2):
+        frame = video.get_frame(f)
+        for r in truth[truth.frame == f].itertuples():
+            c = _circle_fit_centre(frame, [r.x, r.y], video.style.ring_outer_px)
+            errs.append(c - [r.x, r.y])
+    errs = np.array(errs)
+    assert np.abs(errs).max() < 0.05
+    assert np.abs(errs.mean(axis=0)).max() < 0.02
