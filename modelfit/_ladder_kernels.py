@@ -6,7 +6,9 @@ Two engines advance the same scheme with the same random numbers:
   the dynamical matrix (harmonic forces) or the bond lists (nonlinear geometric springs). The
   polarity is kept as the unit vector ``n = (cos theta, sin theta)`` and turned by the angle
   increment of each step (an exact rotation, renormalised by one Newton step, so ``|n| = 1`` to
-  rounding; ``theta`` is only formed, by ``atan2``, when a state is saved);
+  rounding; ``theta`` is only formed, by ``atan2``, when a state is saved). Euler with harmonic
+  forces runs as one fused pass per step (forces, update and noise draw node by node, double-
+  buffered ``u``); Heun and the nonlinear springs go through :func:`_velocity`;
 * the plain numpy reference (:func:`run_numpy`) keeps ``theta`` itself, evaluates
   ``cos``/``sin`` every step and does a dense ``M @ u`` per step. It exists for the tests.
 
@@ -92,6 +94,57 @@ def _velocity(u, c, s, pi, kind, indptr, indices, data, bond_i, bond_j, bond_k, 
 
 
 @numba.njit(cache=True, error_model="numpy")
+def _euler_harmonic(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng,
+                    indptr, indices, data, mobile, has_pins):
+    """Euler-Maruyama with harmonic forces in one fused pass per step (double-buffered u)."""
+    n = c.size
+    orig = u
+    ub = np.empty(2 * n)
+    noisy = sigma > 0.0
+    swapped = False
+    frame = out_start
+    for step in range(n_steps):
+        for i in range(n):
+            ax = 0.0
+            for p in range(indptr[2 * i], indptr[2 * i + 1]):
+                ax += data[p] * u[indices[p]]
+            ay = 0.0
+            for p in range(indptr[2 * i + 1], indptr[2 * i + 2]):
+                ay += data[p] * u[indices[p]]
+            ci = c[i]
+            si = s[i]
+            vx = pi * ci - ax
+            vy = pi * si - ay
+            if has_pins and not mobile[i]:
+                vx = 0.0
+                vy = 0.0
+            ub[2 * i] = u[2 * i] + dt * vx
+            ub[2 * i + 1] = u[2 * i + 1] + dt * vy
+            d = dt * (ci * vy - si * vx)
+            if noisy:
+                d += sigma * rng.standard_normal()
+            c[i], s[i] = _rotate(ci, si, d)
+        u, ub = ub, u
+        swapped = not swapped
+        if (step + 1) % save_every == 0:
+            frame += 1
+            _save(u, c, s, out_u, out_theta, frame)
+    if swapped:
+        orig[:] = u
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _save(u, c, s, out_u, out_theta, frame):
+    for i in range(c.size):
+        out_u[frame, i, 0] = u[2 * i]
+        out_u[frame, i, 1] = u[2 * i + 1]
+        th = np.arctan2(s[i], c[i])
+        if th <= -np.pi:
+            th = np.pi
+        out_theta[frame, i] = th
+
+
+@numba.njit(cache=True, error_model="numpy")
 def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng, heun,
                 kind, indptr, indices, data, bond_i, bond_j, bond_k, bond_l0, ref, mobile, has_pins):
     """Advance (u, c, s) in place by n_steps; store every save_every-th state from out_start + 1."""
@@ -139,13 +192,7 @@ def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, p
                 c[i], s[i] = _rotate(c[i], s[i], half * (w0[i] + w1) + z[i])
         if (step + 1) % save_every == 0:
             frame += 1
-            for i in range(n):
-                out_u[frame, i, 0] = u[2 * i]
-                out_u[frame, i, 1] = u[2 * i + 1]
-                th = np.arctan2(s[i], c[i])
-                if th <= -np.pi:
-                    th = np.pi
-                out_theta[frame, i] = th
+            _save(u, c, s, out_u, out_theta, frame)
 
 
 def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, rng, heun, forces):
@@ -172,6 +219,13 @@ def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi,
     """
     c = np.ascontiguousarray(n[:, 0])
     s = np.ascontiguousarray(n[:, 1])
+    if not heun and forces["kind"] == FORCE_HARMONIC:
+        _euler_harmonic(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt),
+                        float(pi), float(sigma), rng, forces["indptr"], forces["indices"], forces["data"],
+                        forces["mobile"], forces["has_pins"])
+        n[:, 0] = c
+        n[:, 1] = s
+        return
     _run_kernel(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt), float(pi),
                 float(sigma), rng, bool(heun), forces["kind"], forces["indptr"], forces["indices"], forces["data"],
                 forces["bond_i"], forces["bond_j"], forces["bond_k"], forces["bond_l0"], forces["ref"],
