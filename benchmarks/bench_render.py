@@ -5,7 +5,8 @@ Run:  python benchmarks/bench_render.py [--quick]   (writes benchmarks/results/r
 The motion is hand-made (a swinging W = 2, L = 12 ladder, turning Hexbugs) so that only drawing and
 imaging are timed, not the simulator. Each row is the median over repeats of the mean time per
 frame of ``SceneVideo.get_frame`` (draw, effects, 8-bit quantization); the ``encode_mp4v`` row is the
-extra cost of writing the clean frames with OpenCV's mp4v writer.
+extra cost of writing the clean frames with OpenCV's mp4v writer. The 1-minute load average of the
+machine is recorded with each row: on a shared machine the times scale with it.
 """
 
 from __future__ import annotations
@@ -101,10 +102,12 @@ def main(quick: bool = False, outdir: str | os.PathLike | None = None) -> pd.Dat
         for case, effects in EFFECT_CASES.items():
             video = _video(res, ppc, effects, n_frames)
             ms = 1e3 * time_frames(video, n_frames, repeats)
-            rows.append({"resolution": res_name, "effect": case, "ms_per_frame": ms, "fps": 1e3 / ms})
+            rows.append({"resolution": res_name, "effect": case, "ms_per_frame": ms, "fps": 1e3 / ms,
+                         "load_avg_1min": os.getloadavg()[0]})
             print(f"{res_name:>10} {case:>22}: {ms:7.2f} ms/frame ({1e3 / ms:6.1f} frames/s)", flush=True)
         ms = 1e3 * time_encode(_video(res, ppc, [], n_frames), n_frames)
-        rows.append({"resolution": res_name, "effect": "encode_mp4v", "ms_per_frame": ms, "fps": 1e3 / ms})
+        rows.append({"resolution": res_name, "effect": "encode_mp4v", "ms_per_frame": ms, "fps": 1e3 / ms,
+                     "load_avg_1min": os.getloadavg()[0]})
         print(f"{res_name:>10} {'encode_mp4v':>22}: {ms:7.2f} ms/frame", flush=True)
     table = pd.DataFrame(rows)
     from hexbug_tracking.tracks import atomic_write

@@ -168,6 +168,27 @@ def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer
     return vis
 
 
+_quantize_kernel = None
+
+
+def _quantize(image: np.ndarray) -> np.ndarray:
+    """Round float grey levels to uint8, clipped to 0..255, in one pass (numba)."""
+    global _quantize_kernel
+    if _quantize_kernel is None:
+        import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def kernel(src, dst):  # pragma: no cover - compiled
+            for k in range(src.size):
+                v = src[k] + np.float32(0.5)
+                dst[k] = 0 if v < 0 else (255 if v >= 255 else np.uint8(v))
+
+        _quantize_kernel = kernel
+    out = np.empty(image.shape, np.uint8)
+    _quantize_kernel(image.reshape(-1), out.reshape(-1))
+    return out
+
+
 class ImagingChain:
     """The imaging effects of a scene, built once and applied frame by frame.
 
@@ -210,7 +231,8 @@ class ImagingChain:
             for _, e in _named(self.effects, "vignette"):
                 r2 = (xn ** 2 + yn ** 2) / 0.5  # 1 at the corners
                 gain *= (1 - e["strength"] * r2).astype(np.float32)
-            self.gain_map = gain[:, :, None]
+            # (H, W, 3) contiguous: an in-place multiply by an (H, W, 1) map is ~3x slower
+            self.gain_map = np.repeat(gain[:, :, None], 3, axis=2)
         self.shake = None
         if "camera_shake" in names:
             (k, e), = _named(self.effects, "camera_shake")
@@ -230,7 +252,6 @@ class ImagingChain:
             if e["jitter"] > 0:
                 gain = gain + e["jitter"] * effect_rng(self.seed, "flicker", k).standard_normal(len(t))
             self.flicker = gain.astype(np.float32)
-        self._q_buf = None
         self._noise_buf = None
         if "sensor_noise" in names:
             self._noise_buf = np.empty((h, w, 3), np.float32)
@@ -309,11 +330,7 @@ class ImagingChain:
 
     def finish(self, image: np.ndarray) -> np.ndarray:
         """Quantize to uint8 (rounding, clipped to 0..255), then the lossy compression round trip."""
-        if self._q_buf is None or self._q_buf.shape != image.shape:
-            self._q_buf = np.empty(image.shape, np.float32)
-        np.add(image, np.float32(0.5), out=self._q_buf)
-        np.clip(self._q_buf, 0, 255, out=self._q_buf)
-        out = self._q_buf.astype(np.uint8)
+        out = _quantize(np.ascontiguousarray(image, np.float32))
         for _, e in _named(self.effects, "compression"):
             import cv2
 

@@ -421,9 +421,12 @@ def render_frame(positions: np.ndarray, theta: np.ndarray, style: Style, *, shap
     if out is None:
         out = np.empty((h, w, 3), np.float32)
     if background is not None:
-        out[...] = background
-    else:
-        out[...] = np.asarray(style.floor, np.float32)
+        np.copyto(out, background)
+    elif style.floor[0] == style.floor[1] == style.floor[2]:
+        out.fill(style.floor[0])
+    else:  # fill one row, then copy it down (broadcasting (3,) over the whole frame is ~20x slower)
+        out[0] = np.asarray(style.floor, np.float32)
+        out[1:] = out[0]
     params, colours, vertices = frame_shapes(positions, theta, style, anchors=anchors, bonds=bonds, bars=bars,
                                              visible=visible, draw_bodies=draw_bodies, draw_springs=draw_springs)
     return draw_shapes(out, params, colours, vertices, engine=engine)

@@ -165,8 +165,10 @@ def test_truth_is_the_simulated_trajectory_through_the_camera(tmp_path):
 
 
 def test_frames_option_gives_the_first_frames_of_the_full_video():
-    full, _ = scene_video(small())
-    part, _ = scene_video(small(), frames=3)
+    fx = ({"type": "camera_shake"}, {"type": "flicker", "jitter": 0.05}, {"type": "sensor_noise"},
+          {"type": "motion_blur"})
+    full, _ = scene_video(small(*fx))
+    part, _ = scene_video(small(*fx), frames=3)
     assert len(part) == 3
     for i in range(3):
         assert np.array_equal(part.get_frame(i), full.get_frame(i))
