@@ -389,7 +389,9 @@ def render_tracks(table: pd.DataFrame, scene, outdir=None, *, preview=None, engi
     """Render any tracks table (e.g. a recorded experiment's) with a scene's camera and appearance.
 
     The table's ``x``, ``y`` (pixels) and ``theta`` (image angle) are drawn as they are; nodes with NaN
-    are not drawn. With ``motion_blur``, positions inside the exposure are interpolated linearly
+    are not drawn. A table in model units (``attrs["units"] == "model"``, e.g. from
+    :func:`modelfit.simulate.trajectory_to_tracks`) is put through the scene's camera mapping: its
+    displacements from ``attrs["reference_positions"]`` are scaled by ``px_per_la`` and rotated. With ``motion_blur``, positions inside the exposure are interpolated linearly
     between frames (angles along the shorter arc). The scene's dynamics are not used; its frame
     size, appearance, springs, bars and imaging effects are.
 
@@ -412,6 +414,7 @@ def render_tracks(table: pd.DataFrame, scene, outdir=None, *, preview=None, engi
 
     scene = _scene(scene)
     st = scene.structure
+    attrs = dict(getattr(table, "attrs", {}) or {})
     table = validate_tracks(table, width=st["width"], length=st["length"])
     n = st["width"] * st["length"]
     frames = np.sort(table["frame"].unique())
@@ -420,6 +423,13 @@ def render_tracks(table: pd.DataFrame, scene, outdir=None, *, preview=None, engi
     th = np.full((t_, n), np.nan)
     f, k = table["frame"].to_numpy(), table["node"].to_numpy()
     pos[f, k, 0], pos[f, k, 1], th[f, k] = table["x"], table["y"], table["theta"]
+    if attrs.get("units") == "model":  # a simulation's table: displacements through the scene's camera
+        ref = attrs.get("reference_positions")
+        if ref is None or np.shape(ref) != (n, 2):
+            raise SceneError("a tracks table in model units needs its (N, 2) reference_positions metadata to be "
+                             "rendered; write it with modelfit.simulate.trajectory_to_tracks")
+        m = camera_mapping(scene)
+        pos, th = m.positions(pos - np.asarray(ref, float)), m.angles(th)
     sub_p = sub_t = None
     blur = [e for e in scene.effects if e["type"] == "motion_blur"]
     if blur:

@@ -463,3 +463,19 @@ def test_truth_matches_ring_centres_measured_in_the_written_frames():
     errs = np.array(errs)
     assert np.abs(errs).max() < 0.05
     assert np.abs(errs.mean(axis=0)).max() < 0.02
+
+
+def test_render_tracks_puts_a_model_units_table_through_the_camera():
+    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+
+    scene = small()
+    net = Ladder(2, 3, 1.28, spacing=10.0)
+    traj = simulate_ladder(net, pi=0.3, noise=0.05, n_steps=40, save_every=10, seed=1)
+    table = trajectory_to_tracks(traj, net)
+    video = render_tracks(table, scene)
+    m = camera_mapping(scene)
+    assert np.allclose(video.positions, m.positions(traj.u))
+    assert np.allclose(video.theta, m.angles(traj.theta))
+    table.attrs.pop("reference_positions")
+    with pytest.raises(SceneError, match="reference_positions"):
+        render_tracks(table, scene)
