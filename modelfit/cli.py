@@ -13,6 +13,7 @@ __all__ = ["main", "build_parser"]
 #: Modules that provide a ``register(subparsers)`` function, in the order shown by ``--help``.
 COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
+    "hexbug_tracking.commands.track",
     "hexbug_tracking.commands.analyze",
     "modelfit.commands.simulate",
     "modelfit.commands.scene",

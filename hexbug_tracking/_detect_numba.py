@@ -1,0 +1,454 @@
+"""Compiled kernel of :func:`hexbug_tracking.detect.measure_rings` (``engine="numba"``).
+
+A line-by-line port of the numpy reference in :mod:`hexbug_tracking.detect` (``_edges_numpy``,
+``_fit_concentric``, ``_refine_one``, ``_polarity_one``), sharing its constants; the tests run both
+engines on the same frames and compare. Plain arrays and scalars only; ``nogil`` so that decoding
+in another thread overlaps with it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from . import detect as _d
+
+__all__ = ["measure_numba"]
+
+_STEP = _d.RAY_STEP_PX
+_NT = _d._N_TAIL
+_MINC = _d._MIN_CONTRAST_FRACTION
+_FTOL = _d._FLOOR_TOLERANCE
+_OSIG = _d._OUTLIER_SIGMAS
+_OFLOOR = _d._OUTLIER_FLOOR_PX
+_MINPTS = _d._MIN_POINT_FRACTION
+_BODY_THRESHOLD = _d._BODY_THRESHOLD
+_N_OUT = 15  # ok x y r_in r_out contrast n_points rms phi bx by mx my marker_weight elong
+
+
+@nb.njit(cache=True, nogil=True)
+def _bil(g, x, y):
+    h, w = g.shape
+    x0 = math.floor(x)
+    y0 = math.floor(y)
+    if x0 < 0 or y0 < 0 or x0 > w - 2 or y0 > h - 2:
+        return np.nan
+    xi, yi = int(x0), int(y0)
+    fx, fy = x - x0, y - y0
+    return (g[yi, xi] * (1 - fx) * (1 - fy) + g[yi, xi + 1] * fx * (1 - fy)
+            + g[yi + 1, xi] * (1 - fx) * fy + g[yi + 1, xi + 1] * fx * fy)
+
+
+@nb.njit(cache=True, nogil=True)
+def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
+    """Fill px, py, pe with edge points; returns (count, contrast, profile max, interior)."""
+    n_r = int(math.floor((r_out + m + 1e-9 - (r_in - m)) / _STEP)) + 1
+    P = np.empty((n_ang, n_r))
+    good = np.ones(n_ang, np.bool_)
+    ca = np.empty(n_ang)
+    sa = np.empty(n_ang)
+    for a in range(n_ang):
+        ang = 2 * math.pi * a / n_ang
+        ca[a] = math.cos(ang)
+        sa[a] = math.sin(ang)
+        for k in range(n_r):
+            r = r_in - m + k * _STEP
+            v = _bil(g, cx + r * ca[a], cy + r * sa[a])
+            if not math.isfinite(v):
+                good[a] = False
+                v = 0.0
+            P[a, k] = sign * (v - floor)
+        if not good[a]:
+            for k in range(n_r):
+                P[a, k] = 0.0
+    n_good = 0
+    for a in range(n_ang):
+        if good[a]:
+            n_good += 1
+    if n_good == 0:
+        return 0, 0.0, 0.0, 0.0
+    kp = np.empty(n_ang, np.int64)
+    peak = np.empty(n_ang)
+    fo = np.zeros(n_ang)
+    fi = np.zeros(n_ang)
+    for a in range(n_ang):
+        best = -np.inf
+        kb = 0
+        for k in range(n_r):
+            r = r_in - m + k * _STEP
+            if r >= r_in - m / 2 and r <= r_out + m / 2 and P[a, k] > best:
+                best = P[a, k]
+                kb = k
+        kp[a] = kb
+        peak[a] = P[a, kb]
+        for k in range(_NT):
+            fo[a] += P[a, n_r - _NT + k] / _NT
+            fi[a] += P[a, k] / _NT
+    # median radial profile: only its maximum is used, which sits where the mean profile peaks
+    col = np.empty(n_good)
+    k_mean = 0
+    best_mean = -np.inf
+    for k in range(n_r):
+        s = 0.0
+        for a in range(n_ang):
+            s += P[a, k]
+        if s > best_mean:
+            best_mean = s
+            k_mean = k
+    pmax = -np.inf
+    for k in range(max(0, k_mean - 2), min(n_r, k_mean + 3)):
+        j = 0
+        for a in range(n_ang):
+            if good[a]:
+                col[j] = P[a, k]
+                j += 1
+        pmax = max(pmax, np.median(col))
+    gi = np.empty(n_good)
+    j = 0
+    for a in range(n_ang):
+        if good[a]:
+            gi[j] = fi[a]
+            j += 1
+    interior = np.median(gi)
+    cont = np.empty(2 * n_ang)
+    n_cont = 0
+    count = 0
+    c = np.empty(n_ang)
+    tmp = np.empty(n_good)
+    for edge in range(2):
+        for a in range(n_ang):
+            c[a] = peak[a] - (fo[a] if edge == 0 else fi[a])
+        j = 0
+        for a in range(n_ang):
+            if good[a]:
+                tmp[j] = c[a]
+                j += 1
+        c_med = np.median(tmp)
+        j = 0
+        for a in range(n_ang):
+            if good[a]:
+                tmp[j] = fo[a] if edge == 0 else fi[a]
+                j += 1
+        fl_med = np.median(tmp)
+        for a in range(n_ang):
+            fl = fo[a] if edge == 0 else fi[a]
+            t = (peak[a] + fl) / 2
+            if not good[a] or not (c[a] > _MINC * c_med) or not (c[a] > 0) or not (abs(fl - fl_med) < _FTOL * abs(c_med)):
+                continue
+            j = -1
+            if edge == 0:
+                for k in range(kp[a] + 1, n_r):
+                    if P[a, k] < t:
+                        j = k
+                        break
+                if j < 0:
+                    continue
+                clean = True
+                for k in range(j + 2, n_r):
+                    if P[a, k] >= t:
+                        clean = False
+                        break
+                j0, j1 = max(j - 1, 0), j
+            else:
+                for k in range(kp[a] - 1, -1, -1):
+                    if P[a, k] < t:
+                        j = k
+                        break
+                if j < 0:
+                    continue
+                clean = True
+                for k in range(0, j - 1):
+                    if P[a, k] >= t:
+                        clean = False
+                        break
+                j0, j1 = min(j + 1, n_r - 1), j
+            if not clean:
+                continue
+            p0, p1 = P[a, j0], P[a, j1]
+            denom = p0 - p1 if p0 != p1 else 1.0
+            frac = min(max((p0 - t) / denom, 0.0), 1.0)
+            r0 = r_in - m + j0 * _STEP
+            r1 = r_in - m + j1 * _STEP
+            rc = r0 + (r1 - r0) * frac
+            px[count] = cx + rc * ca[a]
+            py[count] = cy + rc * sa[a]
+            pe[count] = edge
+            count += 1
+            cont[n_cont] = c[a]
+            n_cont += 1
+    contrast = np.median(cont[:n_cont]) if n_cont > 0 else 0.0
+    return count, contrast, pmax, interior
+
+
+@nb.njit(cache=True, nogil=True)
+def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
+    for i in range(n):
+        keep[i] = True
+    res = np.empty(n)
+    for sweep in range(3):
+        for _ in range(4):
+            A = np.zeros((4, 4))
+            b = np.zeros(4)
+            for i in range(n):
+                if not keep[i]:
+                    continue
+                dx, dy = px[i] - cx, py[i] - cy
+                rho = math.sqrt(dx * dx + dy * dy)
+                if rho <= 0:
+                    rho = 1e-9
+                r = rho - (r_out if pe[i] == 0 else r_in)
+                j0 = -dx / rho
+                j1 = -dy / rho
+                k = 2 + pe[i]
+                A[0, 0] += j0 * j0
+                A[0, 1] += j0 * j1
+                A[1, 1] += j1 * j1
+                A[0, k] -= j0
+                A[1, k] -= j1
+                A[k, k] += 1.0
+                b[0] -= j0 * r
+                b[1] -= j1 * r
+                b[k] += r
+            A[1, 0] = A[0, 1]
+            A[2, 0] = A[0, 2]
+            A[3, 0] = A[0, 3]
+            A[2, 1] = A[1, 2]
+            A[3, 1] = A[1, 3]
+            for p in (2, 3):
+                if A[p, p] == 0:
+                    A[p, p] = 1.0
+            step = np.linalg.solve(A, b)
+            cx += step[0]
+            cy += step[1]
+            r_out += step[2]
+            r_in += step[3]
+            if abs(step[0]) + abs(step[1]) < 1e-6:
+                break
+        if sweep == 2:
+            break
+        for i in range(n):
+            res[i] = math.sqrt((px[i] - cx) ** 2 + (py[i] - cy) ** 2) - (r_out if pe[i] == 0 else r_in)
+        changed = False
+        n_keep = 0
+        new = keep.copy()
+        for edge in range(2):
+            n_sel = 0
+            n_k = 0
+            for i in range(n):
+                if pe[i] == edge:
+                    n_sel += 1
+                    if keep[i]:
+                        n_k += 1
+            if n_sel < 3:
+                continue
+            rs = np.empty(n_k)
+            j = 0
+            for i in range(n):
+                if pe[i] == edge and keep[i]:
+                    rs[j] = res[i]
+                    j += 1
+            med = np.median(rs) if n_k > 0 else 0.0
+            mad = 1.4826 * np.median(np.abs(rs - med)) if n_k > 0 else 0.0
+            tol = max(_OSIG * mad, _OFLOOR)
+            for i in range(n):
+                if pe[i] == edge:
+                    new[i] = abs(res[i] - med) <= tol
+        for i in range(n):
+            if new[i]:
+                n_keep += 1
+            if new[i] != keep[i]:
+                changed = True
+        if not changed or n_keep < 6:
+            break
+        for i in range(n):
+            keep[i] = new[i]
+    return cx, cy, r_out, r_in
+
+
+@nb.njit(cache=True, nogil=True)
+def _quantile(v, q):
+    s = np.sort(v)
+    pos = q * (len(s) - 1)
+    lo = int(math.floor(pos))
+    hi = min(lo + 1, len(s) - 1)
+    return s[lo] + (s[hi] - s[lo]) * (pos - lo)
+
+
+@nb.njit(cache=True, nogil=True)
+def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, tol, has_marker, out):
+    h, w = g.shape
+    r_lim = r_in - 1.0
+    x0, x1 = max(0, int(math.floor(cx - r_lim))), min(w - 1, int(math.ceil(cx + r_lim)))
+    y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
+    nx, ny = x1 - x0 + 1, y1 - y0 + 1
+    if nx <= 0 or ny <= 0:
+        return
+    b = np.zeros((ny, nx))
+    vals = np.empty(nx * ny)
+    n_in = 0
+    for j in range(ny):
+        for i in range(nx):
+            dx, dy = x0 + i - cx, y0 + j - cy
+            if dx * dx + dy * dy < r_lim * r_lim:
+                v = abs(sign * (g[y0 + j, x0 + i] - floor) - interior)
+                b[j, i] = v
+                vals[n_in] = v
+                n_in += 1
+    if n_in == 0:
+        return
+    bmax = 0.0
+    for k in range(n_in):
+        bmax = max(bmax, vals[k])
+    t0 = _BODY_THRESHOLD * bmax
+    m0 = sx = sy = 0.0
+    for j in range(ny):
+        for i in range(nx):
+            wgt = b[j, i] - t0
+            if wgt > 0:
+                m0 += wgt
+                sx += wgt * (x0 + i - cx)
+                sy += wgt * (y0 + j - cy)
+    if not m0 > 0:
+        return
+    bx, by = sx / m0, sy / m0
+    m20 = m02 = m11 = 0.0
+    for j in range(ny):
+        for i in range(nx):
+            wgt = b[j, i] - t0
+            if wgt > 0:
+                ux, uy = x0 + i - cx - bx, y0 + j - cy - by
+                m20 += wgt * ux * ux
+                m02 += wgt * uy * uy
+                m11 += wgt * ux * uy
+    m20 /= m0
+    m02 /= m0
+    m11 /= m0
+    out[8] = 0.5 * math.atan2(2 * m11, m20 - m02)
+    out[9] = bx
+    out[10] = by
+    out[14] = math.hypot(m20 - m02, 2 * m11) / max(m20 + m02, 1e-12)
+    if has_marker and has_colour:
+        s = sx = sy = 0.0
+        for j in range(ny):
+            for i in range(nx):
+                dx, dy = x0 + i - cx, y0 + j - cy
+                if dx * dx + dy * dy < r_lim * r_lim:
+                    d2 = 0.0
+                    for ch in range(3):
+                        dd = np.float32(bgr[y0 + j, x0 + i, ch]) - np.float32(marker[ch])
+                        d2 += dd * dd
+                    mw = 1.0 - math.sqrt(d2) / tol
+                    if mw > 0:
+                        s += mw
+                        sx += mw * dx
+                        sy += mw * dy
+        out[13] = s
+        if s > 0:
+            out[11] = sx / s
+            out[12] = sy / s
+
+
+@nb.njit(cache=True, nogil=True)
+def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, floor, margin, n_ang, iterations,
+                 polarity, marker, tol, has_marker):
+    n = centres.shape[0]
+    out = np.full((n, _N_OUT), np.nan)
+    px = np.empty(2 * n_ang)
+    py = np.empty(2 * n_ang)
+    pe = np.empty(2 * n_ang, np.int64)
+    keep = np.empty(2 * n_ang, np.bool_)
+    wall = r_out0 - r_in0
+    for i in range(n):
+        out[i, 0] = 0.0
+        out[i, 6] = 0.0
+        out[i, 13] = 0.0
+        cx, cy = centres[i, 0], centres[i, 1]
+        if not (math.isfinite(cx) and math.isfinite(cy)):
+            continue
+        failed = False
+        count = 0
+        contrast = pmax = interior = 0.0
+        r_out = r_out0
+        r_in = r_in0
+        for it in range(iterations):
+            count, contrast, pmax, interior = _edges(g, cx, cy, r_in0, r_out0, sign, floor, margin, n_ang, px, py, pe)
+            n_outer = 0
+            for k in range(count):
+                if pe[k] == 0:
+                    n_outer += 1
+            if count < _MINPTS * 2 * n_ang or n_outer < 6:
+                failed = True
+                break
+            ncx, ncy, r_out, r_in = _fit(px, py, pe, count, cx, cy, r_out0, r_in0, keep)
+            shift = math.hypot(ncx - cx, ncy - cy)
+            cx, cy = ncx, ncy
+            if not math.isfinite(shift) or shift > margin:
+                failed = True
+                break
+            if shift < 0.01 and it > 0:
+                break
+        if failed:
+            continue
+        n_keep = 0
+        n0 = 0
+        n1 = 0
+        sc = ss = 0.0
+        sr = 0.0
+        for k in range(count):
+            if keep[k]:
+                n_keep += 1
+                if pe[k] == 0:
+                    n0 += 1
+                else:
+                    n1 += 1
+                ang = math.atan2(py[k] - cy, px[k] - cx)
+                sc += math.cos(ang)
+                ss += math.sin(ang)
+                rr = math.hypot(px[k] - cx, py[k] - cy) - (r_out if pe[k] == 0 else r_in)
+                sr += rr * rr
+        if n_keep < _MINPTS * 2 * n_ang:
+            continue
+        if math.hypot(sc / n_keep, ss / n_keep) > 0.5:
+            continue
+        tl = max(1.0, 0.08 * r_out0)
+        if (abs(r_out - r_out0) > tl or abs(r_in - r_in0) > tl or contrast < 0.4 * contrast0
+                or min(n0, n1) < 0.2 * n_ang):
+            continue
+        rms = math.sqrt(sr / n_keep)
+        if rms > 0.3 + 0.25 * wall or pmax < _MINC * contrast0:
+            continue
+        out[i, 0] = 1.0
+        out[i, 1] = cx
+        out[i, 2] = cy
+        out[i, 3] = r_in
+        out[i, 4] = r_out
+        out[i, 5] = contrast
+        out[i, 6] = n_keep
+        out[i, 7] = rms
+        if polarity:
+            _polarity(bgr, has_colour, g, cx, cy, r_in0, sign, floor, interior, marker, tol, has_marker, out[i])
+    return out
+
+
+_KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
+         "marker_weight", "elong")
+
+
+def measure_numba(frame, gray, centres, model, n_angles, iterations, polarity):
+    """Same contract as :func:`hexbug_tracking.detect._measure_numpy`."""
+    has_colour = frame is not None and np.ndim(frame) == 3
+    bgr = np.ascontiguousarray(frame) if has_colour else np.zeros((1, 1, 3), np.uint8)
+    if bgr.dtype != np.uint8:
+        bgr = np.clip(bgr, 0, 255).astype(np.uint8)
+    has_marker = model.marker is not None
+    marker = np.asarray(model.marker if has_marker else (0.0, 0.0, 0.0), np.float64)
+    out = _measure_all(bgr, has_colour, gray, np.ascontiguousarray(centres, np.float64), float(model.r_in),
+                       float(model.r_out), float(model.sign), float(model.contrast), float(model.floor),
+                       float(model.margin), int(n_angles), int(iterations), bool(polarity), marker,
+                       float(model.marker_tolerance), has_marker)
+    res = {k: out[:, j].copy() for j, k in enumerate(_KEYS)}
+    res["ok"] = res["ok"] > 0
+    res["n_points"] = res["n_points"].astype(int)
+    return res

@@ -1,0 +1,296 @@
+"""Lattice sites for the rings found on the first frame, and identities kept frame after frame.
+
+:func:`assign_lattice` arranges the W * L ring centres of one frame into the W x L lattice: the two
+lattice directions come from the nearest-neighbour bonds (their angles, folded modulo 90 degrees),
+the long axis ``e_par`` is the direction holding L nodes (for W == L, the one closer to the image x
+axis), oriented to the right (x >= 0), and ``e_perp`` is ``e_par`` turned by +90 degrees in the image
+frame, i.e. pointing down. Columns are consecutive groups of W along ``e_par`` (robust to the
+transverse swings of the ladder), rows are ordered along ``e_perp`` within a column: row 0 / col 0 is
+the top-left node as seen in the image.
+
+:class:`SiteTracker` then follows every site on its own: each ring is searched only around its
+predicted position (last position plus last velocity, within ``RingModel.margin``), so identities
+cannot swap. A ring that cannot be measured (hidden by a hand, out of the frame) gets NaN and is
+searched for again, every frame, within ``REACQUIRE_FRACTION`` of a lattice spacing of where it was
+last seen, away from the other rings; it is picked up again when a ring fit succeeds there.
+Per-site search windows make a global linker unnecessary here (trackpy's linker is the benchmark's
+baseline, see ``benchmarks/bench_track.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import cv2
+import numpy as np
+
+from .detect import RingModel, _circle_kernels, _peaks, measure_rings, N_ANGLES
+from .errors import LatticeError
+
+__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION"]
+
+#: A lost ring is searched for within this fraction of the lattice spacing of its last position.
+REACQUIRE_FRACTION = 0.45
+
+
+class LatticeFit:
+    """Result of :func:`assign_lattice`.
+
+    Attributes
+    ----------
+    order : (W * L,) int array
+        ``centres[order[node]]`` is the ring of node ``row * L + col``.
+    e_par, e_perp : (2,) float arrays
+        Unit vectors of the ladder's long axis and across it (image frame).
+    spacing : float
+        Median nearest-neighbour distance (pixels).
+    angle : float
+        Angle of ``e_par`` (radians, image frame).
+    """
+
+    def __init__(self, order, e_par, e_perp, spacing):
+        self.order = np.asarray(order, int)
+        self.e_par = np.asarray(e_par, float)
+        self.e_perp = np.asarray(e_perp, float)
+        self.spacing = float(spacing)
+        self.angle = math.atan2(self.e_par[1], self.e_par[0])
+
+
+def _fmt_positions(p, limit=8):
+    txt = ", ".join(f"({x:.0f}, {y:.0f})" for x, y in p[:limit])
+    return txt + (", ..." if len(p) > limit else "")
+
+
+def assign_lattice(centres: np.ndarray, width: int, length: int, *, source: str = "video") -> LatticeFit:
+    """Arrange ring centres into a W x L lattice (see the module docstring).
+
+    Parameters
+    ----------
+    centres : (M, 2) float array, pixels
+    width, length : int
+        W rows and L columns.
+
+    Raises
+    ------
+    LatticeError
+        If M != W * L (the message says how many rings were found and where), or if the rings do not
+        form a W x L lattice.
+    """
+    centres = np.asarray(centres, float).reshape(-1, 2)
+    n = width * length
+    if len(centres) != n:
+        raise LatticeError(f"{source}: found {len(centres)} rings, expected W x L = {width} x {length} = {n}; "
+                           f"rings at {_fmt_positions(centres)}; check --width/--length, --roi or --ring-radius")
+    if n == 1:
+        return LatticeFit([0], [1.0, 0.0], [0.0, 1.0], 0.0)
+    d = np.hypot(*(centres[:, None, :] - centres[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    spacing = float(np.median(d.min(axis=1)))
+    i, j = np.nonzero(np.triu(d < 1.35 * spacing))
+    vec = centres[j] - centres[i]
+    ang = np.arctan2(vec[:, 1], vec[:, 0])
+    phi0 = 0.25 * math.atan2(np.sin(4 * ang).sum(), np.cos(4 * ang).sum())
+    options = []
+    for a in (phi0, phi0 + math.pi / 2):
+        e_par = np.array([math.cos(a), math.sin(a)])
+        if e_par[0] < -1e-9 or (abs(e_par[0]) <= 1e-9 and e_par[1] < 0):
+            e_par = -e_par
+        e_perp = np.array([-e_par[1], e_par[0]])
+        ext_par = np.ptp(centres @ e_par)
+        ext_perp = np.ptp(centres @ e_perp)
+        want = (length - 1) / max(width - 1, 1e-9)
+        have = ext_par / max(ext_perp, 1e-9 * spacing) if width > 1 else (np.inf if ext_par > ext_perp else 0.0)
+        mismatch = abs(math.log(max(have, 1e-12) / want)) if width > 1 and length > 1 else (
+            0.0 if (width == 1) == (have == np.inf) else 1.0)
+        options.append((round(mismatch, 6), -abs(e_par[0]), e_par, e_perp))
+    options.sort(key=lambda o: (o[0], o[1]))
+    _, _, e_par, e_perp = options[0]
+    par = centres @ e_par
+    perp = centres @ e_perp
+    by_par = np.argsort(par, kind="stable")
+    order = np.empty(n, int)
+    for col in range(length):
+        members = by_par[col * width:(col + 1) * width]
+        members = members[np.argsort(perp[members], kind="stable")]
+        for row in range(width):
+            order[row * length + col] = members[row]
+    p = centres[order].reshape(width, length, 2)
+    steps = []
+    if length > 1:
+        steps.append(np.hypot(*np.diff(p, axis=1).reshape(-1, 2).T))
+    if width > 1:
+        steps.append(np.hypot(*np.diff(p, axis=0).reshape(-1, 2).T))
+    steps = np.concatenate(steps)
+    if np.any(steps < 0.5 * spacing) or np.any(steps > 1.8 * spacing):
+        raise LatticeError(f"{source}: the {n} rings found do not form a {width} x {length} lattice (neighbour "
+                           f"distances {steps.min():.0f}..{steps.max():.0f} px for a spacing of {spacing:.0f} px); "
+                           "check --width/--length")
+    return LatticeFit(order, e_par, e_perp, spacing)
+
+
+def resolve_heading(phi, bx, by, mx, my, marker_weight, prev_theta, marker_area):
+    """Tail-to-head angle from the body axis, the marker and the previous angle (vectorized).
+
+    Parameters
+    ----------
+    phi : (N,) float array
+        Body axis angle modulo pi (radians).
+    bx, by : (N,) float arrays
+        Body centroid relative to the ring centre (pixels).
+    mx, my : (N,) float arrays
+        Marker centroid relative to the ring centre (pixels), NaN where no marker pixel.
+    marker_weight : (N,) float array
+        Summed marker weight (pixels).
+    prev_theta : (N,) float array
+        Previous angle (radians), NaN where unknown.
+    marker_area : float
+        Marker weight of a fully visible marker (pixels); 0 if the scene has no marker.
+
+    Returns
+    -------
+    theta : (N,) float array, radians in (-pi, pi]
+    from_marker : (N,) bool array
+        True where the marker decided head from tail.
+
+    Notes
+    -----
+    The marker decides when at least 30 % of it is seen and, if less than 60 % is seen, it agrees
+    with continuity; otherwise continuity with ``prev_theta`` decides, and with neither, the side
+    of the ring centre the body sits on (a Hexbug pushes forward against its ring).
+    """
+    phi = np.asarray(phi, float)
+    ux, uy = np.cos(phi), np.sin(phi)
+    with np.errstate(invalid="ignore"):
+        s_marker = np.sign((mx - bx) * ux + (my - by) * uy)
+        s_prev = np.sign(np.cos(phi - prev_theta))
+        s_body = np.sign(bx * ux + by * uy)
+    s_body = np.where(s_body == 0, 1.0, s_body)
+    have_prev = np.isfinite(prev_theta) & (s_prev != 0)
+    mw = np.asarray(marker_weight, float)
+    seen = np.isfinite(s_marker) & (s_marker != 0) & (mw >= 0.3 * marker_area) & (marker_area > 0)
+    strong = seen & (mw >= 0.6 * marker_area)
+    use_marker = seen & (strong | ~have_prev | (s_marker == s_prev))
+    s = np.where(use_marker, s_marker, np.where(have_prev, s_prev, np.where(seen, s_marker, s_body)))
+    theta = np.arctan2(s * uy, s * ux)
+    theta = np.where(theta <= -np.pi, np.pi, theta)
+    return theta, use_marker
+
+
+class SiteTracker:
+    """Follows every lattice site from frame to frame (see the module docstring).
+
+    Parameters
+    ----------
+    positions : (N, 2) float array, pixels
+        Ring centres on the starting frame, in node order.
+    theta : (N,) float array, radians
+        Polarities on the starting frame (NaN if unknown).
+    model : RingModel
+    spacing : float
+        Lattice spacing (pixels).
+    n_angles, iterations : int
+        Passed to :func:`~hexbug_tracking.detect.measure_rings`.
+    engine : {"auto", "numpy", "numba"}
+    """
+
+    def __init__(self, positions, theta, model: RingModel, spacing: float, *, n_angles: int = N_ANGLES,
+                 iterations: int = 2, engine: str = "auto"):
+        self.last = np.array(positions, float).reshape(-1, 2)
+        self.prev = self.last.copy()
+        self.theta = np.array(theta, float).reshape(-1)
+        self.found = np.isfinite(self.last).all(axis=1)
+        self.had_velocity = np.zeros(len(self.last), bool)
+        self.model = model
+        self.spacing = float(spacing)
+        self.n_angles = int(n_angles)
+        self.iterations = int(iterations)
+        self.engine = engine
+        self._kernels = _circle_kernels(model.r_out)
+
+    # -- state that a resumed run restores
+    def state(self) -> dict:
+        return {"last": self.last.tolist(), "prev": self.prev.tolist(), "theta": self.theta.tolist(),
+                "found": self.found.tolist(), "had_velocity": self.had_velocity.tolist()}
+
+    def restore(self, state: dict) -> None:
+        self.last = np.array(state["last"], float)
+        self.prev = np.array(state["prev"], float)
+        self.theta = np.array(state["theta"], float)
+        self.found = np.array(state["found"], bool)
+        self.had_velocity = np.array(state["had_velocity"], bool)
+
+    def predict(self) -> np.ndarray:
+        v = np.where(self.had_velocity[:, None], self.last - self.prev, 0.0)
+        vmax = 0.5 * self.model.margin
+        speed = np.hypot(v[:, 0], v[:, 1])
+        v = np.where((speed > vmax)[:, None], v * (vmax / np.maximum(speed, 1e-12))[:, None], v)
+        return self.last + v
+
+    def step(self, frame: np.ndarray, gray: np.ndarray) -> dict:
+        """Measure every site on one frame; returns x, y, theta (NaN where not found) and found."""
+        n = len(self.last)
+        guess = np.where(self.found[:, None], self.predict(), np.nan)
+        res = measure_rings(frame, gray, guess, self.model, n_angles=self.n_angles, iterations=self.iterations,
+                            engine=self.engine)
+        ok = res["ok"].copy()
+        x, y = res["x"].copy(), res["y"].copy()
+        lost = np.flatnonzero(~ok)
+        for i in lost:
+            p = self._reacquire(frame, gray, i, x, y, ok)
+            if p is not None:
+                for k in res:
+                    res[k][i] = p[k]
+                ok[i] = True
+                x[i], y[i] = p["x"], p["y"]
+        theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
+                                   self.theta, self.model.marker_area)
+        theta = np.where(ok & np.isfinite(res["phi"]), theta, np.nan)
+        pos = np.column_stack([x, y])
+        new_prev = np.where((ok & self.found)[:, None], self.last, pos)
+        self.had_velocity = ok & self.found
+        self.prev = np.where(ok[:, None], new_prev, self.prev)
+        self.last = np.where(ok[:, None], pos, self.last)
+        self.theta = np.where(np.isfinite(theta), theta, self.theta)
+        self.found = ok
+        return {"x": np.where(ok, x, np.nan), "y": np.where(ok, y, np.nan), "theta": theta, "found": ok,
+                "rms": res["rms"], "n_points": res["n_points"]}
+
+    def _reacquire(self, frame, gray, i, x, y, ok):
+        """Search for lost ring ``i`` around where it was last seen; a measurement dict or None."""
+        m = self.model
+        cx, cy = self.last[i]
+        reach = REACQUIRE_FRACTION * self.spacing if self.spacing > 0 else 2 * m.r_out
+        half = int(math.ceil(reach + m.r_out + 3))
+        h, w = gray.shape
+        x0, y0 = max(0, int(cx) - half), max(0, int(cy) - half)
+        x1, y1 = min(w, int(cx) + half + 1), min(h, int(cy) + half + 1)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        patch = np.ascontiguousarray(gray[y0:y1, x0:x1])
+        gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)
+        gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)
+        kx, ky = self._kernels
+        resp = np.abs(cv2.filter2D(gx, -1, kx, borderType=cv2.BORDER_CONSTANT)
+                      + cv2.filter2D(gy, -1, ky, borderType=cv2.BORDER_CONSTANT))
+        peaks = _peaks(resp, m.r_out / 2, 0.0)[:4]
+        others = np.column_stack([x, y])[ok]
+        for px, py, _ in peaks:
+            gxy = np.array([[px + x0, py + y0]], float)
+            if math.hypot(gxy[0, 0] - cx, gxy[0, 1] - cy) > reach:
+                continue
+            coarse = measure_rings(frame, gray, gxy, replace(m, search_px=max(m.margin, 0.3 * m.r_in)),
+                                   n_angles=self.n_angles, iterations=2, polarity=False, engine=self.engine)
+            if not coarse["ok"][0]:
+                continue
+            res = measure_rings(frame, gray, np.array([[coarse["x"][0], coarse["y"][0]]]), m,
+                                n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
+            if not res["ok"][0]:
+                continue
+            p = np.array([res["x"][0], res["y"][0]])
+            if math.hypot(p[0] - cx, p[1] - cy) > reach:
+                continue
+            if len(others) and np.min(np.hypot(*(others - p).T)) < 1.5 * m.r_out:
+                continue
+            return {k: v[0] for k, v in res.items()}
+        return None

@@ -1,0 +1,333 @@
+"""Video -> tracks table: ring centres (node positions) and Hexbug polarities for every frame.
+
+:func:`track_video` finds the rings on the first usable frame (ring size, contrast and marker
+colour automatic unless given), checks that there are W x L of them, assigns lattice sites
+(:func:`~hexbug_tracking.link.assign_lattice`), then follows each site frame by frame
+(:class:`~hexbug_tracking.link.SiteTracker`). Frames are decoded in a background thread while the
+previous one is measured. Work is done in chunks of ``chunk`` frames; with ``resume_dir`` each
+finished chunk (its rows and the tracker state after it) is written there atomically, so a run that
+is interrupted continues where it stopped, without redoing finished chunks.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import shutil
+import threading
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import __version__
+from .cli import progress as _progress
+from .detect import N_ANGLES, RingModel, find_rings, is_black, measure_rings, to_gray, parse_color
+from .errors import ParameterError, VideoError
+from .link import SiteTracker, assign_lattice, resolve_heading
+from .tracks import COLUMNS, atomic_write
+from .video import FrameSource, TruncatedVideoError, open_source
+
+__all__ = ["track_video", "summarize", "DEFAULT_CHUNK"]
+
+#: Frames per chunk (the unit of work a resumed run keeps).
+DEFAULT_CHUNK = 500
+_MANIFEST = "manifest.json"
+
+
+def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8):
+    """Yield (i, frame, gray) from a background thread that decodes and converts to grey levels.
+
+    The reader's error (e.g. a truncated file) is re-raised in order, after the frames before it.
+    """
+    q: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def work():
+        try:
+            for i, frame in source.frames(first, last):
+                item = (i, frame, to_gray(frame))
+                while not stop.is_set():
+                    try:
+                        q.put(item, timeout=0.1)
+                        break
+                    except queue.Full:
+                        continue
+                if stop.is_set():
+                    return
+            q.put(None)
+        except BaseException as exc:  # handed to the consumer, which re-raises it
+            q.put(exc)
+
+    t = threading.Thread(target=work, daemon=True)
+    t.start()
+    try:
+        while True:
+            item = q.get()
+            if item is None:
+                return
+            if isinstance(item, BaseException):
+                raise item
+            yield item
+    finally:
+        stop.set()
+        t.join()
+
+
+def _check_options(source, width, length, first, last, chunk, contrast, roi):
+    for name, v in (("width", width), ("length", length)):
+        if not isinstance(v, (int, np.integer)) or v < 1:
+            raise ParameterError(f"--{name} must be a positive integer, got {v!r}")
+    if contrast not in ("auto", "dark", "light"):
+        raise ParameterError(f"--contrast must be auto, dark or light, got {contrast!r}")
+    n = len(source)
+    if first < 0 or first >= n:
+        raise ParameterError(f"--first {first} is outside the video's frames 0..{n - 1}")
+    if last is not None and last < first:
+        raise ParameterError(f"--last {last} is before --first {first}")
+    if chunk < 1:
+        raise ParameterError(f"chunk must be >= 1 frame, got {chunk}")
+    if roi is not None and len(roi) != 4:
+        raise ParameterError(f"--roi needs x,y,w,h (four integers), got {roi!r}")
+
+
+def _rows(frame_idx, fps, res, width, length):
+    n = width * length
+    node = np.arange(n)
+    return {"frame": np.full(n, frame_idx), "time": np.full(n, frame_idx / fps), "node": node,
+            "row": node // length, "col": node % length, "x": res["x"], "y": res["y"], "theta": res["theta"]}
+
+
+def _nan_rows(frame_idx, fps, width, length):
+    n = width * length
+    nan = np.full(n, np.nan)
+    return _rows(frame_idx, fps, {"x": nan, "y": nan, "theta": nan}, width, length)
+
+
+def _concat(rows):
+    if not rows:
+        return pd.DataFrame({c: [] for c in COLUMNS})
+    return pd.DataFrame({c: np.concatenate([r[c] for r in rows]) for c in COLUMNS})
+
+
+def _fingerprint(source, opts):
+    p = Path(source.path)
+    st = p.stat() if p.exists() and p.is_file() else None
+    return {"source": str(source.path), "size": st.st_size if st else None, "mtime": st.st_mtime if st else None,
+            **opts}
+
+
+def summarize(table: pd.DataFrame, *, elapsed: float | None = None) -> dict:
+    """Frames, nodes found per frame, gaps and time of a tracks table.
+
+    Returns
+    -------
+    dict
+        ``frames``, ``nodes``, ``found_per_frame_mean``, ``found_per_frame_min``, ``missing`` (rows
+        with NaN x), ``gaps`` (runs of consecutive missing frames, over all nodes), ``longest_gap``
+        (frames), ``elapsed_s`` and ``frames_per_s`` when ``elapsed`` is given.
+    """
+    frames = table["frame"].nunique()
+    found = table.assign(ok=np.isfinite(table["x"])).groupby("frame")["ok"].sum()
+    gaps, longest = 0, 0
+    for _, g in table.sort_values("frame").groupby("node"):
+        miss = ~np.isfinite(g["x"].to_numpy())
+        if miss.any():
+            edges = np.diff(np.r_[0, miss.astype(int), 0])
+            starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+            gaps += len(starts)
+            longest = max(longest, int((ends - starts).max()))
+    out = {"frames": int(frames), "nodes": int(table["node"].nunique()),
+           "found_per_frame_mean": float(found.mean()) if len(found) else 0.0,
+           "found_per_frame_min": int(found.min()) if len(found) else 0,
+           "missing": int((~np.isfinite(table["x"])).sum()), "gaps": gaps, "longest_gap": longest}
+    if elapsed is not None:
+        out["elapsed_s"] = float(elapsed)
+        out["frames_per_s"] = float(frames / elapsed) if elapsed > 0 else float("inf")
+    return out
+
+
+def track_video(source, *, width: int, length: int, ring_radius_px: float | None = None, contrast: str = "auto",
+                roi=None, marker_color=None, first: int = 0, last: int | None = None, chunk: int = DEFAULT_CHUNK,
+                resume_dir=None, progress: bool = True, fps: float | None = None, n_angles: int = N_ANGLES,
+                iterations: int = 2, engine: str = "auto") -> pd.DataFrame:
+    """Track the rings and Hexbugs of a video of a W x L active ladder.
+
+    Parameters
+    ----------
+    source : path, (T, H, W, 3) uint8 array or FrameSource
+        A video file (anything OpenCV's FFmpeg reads) or a folder of images.
+    width, length : int
+        W rows and L columns of free nodes.
+    ring_radius_px : float, optional
+        Outer ring radius (pixels) if known; found automatically otherwise.
+    contrast : {"auto", "dark", "light"}
+        Dark rings on a light floor, light rings on a dark floor, or automatic.
+    roi : (x, y, w, h), optional
+        Region where the rings are on the first frame (pixels).
+    marker_color : str or (R, G, B), optional
+        Head-marker colour; automatic by default (the most saturated colour inside the rings).
+    first, last : int
+        Frame range (inclusive, 0-based); ``last=None`` goes to the end.
+    chunk : int
+        Frames per chunk of work (what an interrupted run keeps).
+    resume_dir : path, optional
+        Folder for finished chunks; an existing one made with the same source and options is resumed.
+    progress : bool
+        Show a progress bar (on a terminal).
+    fps : float, optional
+        Frame rate (frames per second) overriding the container's (an image folder says 30).
+    n_angles, iterations : int
+        Rays per ring and ray-casting passes per frame (accuracy vs time, see benchmarks/).
+    engine : {"auto", "numpy", "numba"}
+
+    Returns
+    -------
+    DataFrame
+        The tracks table (DESIGN.md), one row per (frame, node), NaN where a node was not seen.
+        ``attrs``: fps, width, length, units="px", source, software_version, parameters (options and
+        the ring model), reference_positions (node centres on the first frame), lattice_angle_deg,
+        spacing_px, summary (see :func:`summarize`).
+
+    Raises
+    ------
+    VideoError
+        Missing file, not a video, zero frames, frames all black; a truncated file raises
+        :class:`~hexbug_tracking.video.TruncatedVideoError` whose ``partial`` holds the tracks of the
+        frames that could be read.
+    LatticeError
+        The number of rings found is not W x L (the message lists where they are).
+    ParameterError
+        Bad options.
+    """
+    t_start = time.perf_counter()
+    src = open_source(source, fps=fps)
+    try:
+        _check_options(src, width, length, first, last, chunk, contrast, roi)
+        marker_bgr = parse_color(marker_color)
+        fps_ = float(src.fps)
+        last_ = len(src) - 1 if last is None else min(int(last), len(src) - 1)
+        opts = {"width": int(width), "length": int(length), "ring_radius_px": ring_radius_px, "contrast": contrast,
+                "roi": list(roi) if roi is not None else None, "marker_color": marker_bgr, "first": int(first),
+                "last": last_, "chunk": int(chunk), "n_angles": int(n_angles), "iterations": int(iterations)}
+        resume = Path(resume_dir) if resume_dir is not None else None
+        done_rows: list[dict] = []
+        tracker = None
+        model = lattice_info = None
+        start = int(first)
+        if resume is not None and (resume / _MANIFEST).exists():
+            manifest = json.loads((resume / _MANIFEST).read_text())
+            if manifest.get("fingerprint") != json.loads(json.dumps(_fingerprint(src, opts))):
+                raise ParameterError(f"{resume}: holds a run of another video or other options; delete it or run "
+                                     "without --resume")
+            chunks = sorted(resume.glob("chunk_*.parquet"))
+            for c in chunks:
+                df = pd.read_parquet(c)
+                done_rows.append({k: df[k].to_numpy() for k in COLUMNS})
+            model = RingModel(**{k: (tuple(v) if k == "marker" and v is not None else v)
+                                 for k, v in manifest["model"].items()})
+            lattice_info = manifest["lattice"]
+            tracker = SiteTracker(lattice_info["reference_positions"], np.full(width * length, np.nan), model,
+                                  lattice_info["spacing_px"], n_angles=n_angles, iterations=iterations, engine=engine)
+            if chunks:
+                state = json.loads(Path(str(chunks[-1]).replace(".parquet", ".state.json")).read_text())
+                tracker.restore(state["tracker"])
+                start = int(state["next_frame"])
+            else:
+                start = int(manifest["start_frame"])
+        frames_iter = _prefetch(src, start, last_)
+        rows: list[dict] = []
+        n_total = last_ - int(first) + 1
+        bar = _progress(total=n_total, desc="hexbug track", disable=None if progress else True)
+        bar.update(start - int(first))
+        next_frame = start
+        try:
+            for i, frame, gray in frames_iter:
+                if tracker is None:
+                    if is_black(frame):
+                        rows.append(_nan_rows(i, fps_, width, length))
+                    else:
+                        tracker, model, lattice_info = _initialise(frame, src, width, length, ring_radius_px,
+                                                                   contrast, roi, marker_bgr, n_angles, iterations,
+                                                                   engine)
+                        if resume is not None:
+                            _write_manifest(resume, src, opts, model, lattice_info, start_frame=int(first))
+                        rows.append(_rows(i, fps_, tracker.step(frame, gray), width, length))
+                else:
+                    rows.append(_rows(i, fps_, tracker.step(frame, gray), width, length))
+                next_frame = i + 1
+                bar.update(1)
+                if resume is not None and tracker is not None and (next_frame - int(first)) % chunk == 0:
+                    _write_chunk(resume, rows, tracker, next_frame)
+                    done_rows.extend(rows)
+                    rows = []
+        except TruncatedVideoError as exc:
+            done_rows.extend(rows)
+            if tracker is None:
+                raise VideoError(f"{exc}; no ring could be tracked before it stopped") from None
+            exc.partial = _finish(done_rows, src, fps_, width, length, opts, model, lattice_info, t_start)
+            exc.partial.attrs["truncated_at"] = exc.frames_read
+            raise
+        finally:
+            bar.close()
+        done_rows.extend(rows)
+        if tracker is None:
+            raise VideoError(f"{src.path}: frames are all black (frames {first}..{last_}, every pixel below 8 grey "
+                             "levels); check the exposure or the file")
+        table = _finish(done_rows, src, fps_, width, length, opts, model, lattice_info, t_start)
+        if resume is not None and resume.exists():
+            shutil.rmtree(resume, ignore_errors=True)
+        return table
+    finally:
+        if not isinstance(source, FrameSource):
+            src.close()
+
+
+def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, marker_bgr, n_angles, iterations, engine):
+    found = find_rings(frame, n_expected=width * length, ring_radius_px=ring_radius_px, contrast=contrast, roi=roi,
+                       marker_color=None if marker_bgr is None else (marker_bgr[2], marker_bgr[1], marker_bgr[0]),
+                       source=str(src.path))
+    model = found.attrs["model"]
+    centres = found[["x", "y"]].to_numpy(float)
+    fit = assign_lattice(centres, width, length, source=str(src.path))
+    pos = centres[fit.order]
+    res = measure_rings(frame, None, pos, model, n_angles=n_angles, iterations=iterations, engine=engine)
+    theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
+                               np.full(len(pos), np.nan), model.marker_area)
+    tracker = SiteTracker(pos, theta, model, fit.spacing, n_angles=n_angles, iterations=iterations, engine=engine)
+    info = {"reference_positions": pos.tolist(), "spacing_px": fit.spacing,
+            "lattice_angle_deg": float(np.degrees(fit.angle))}
+    return tracker, model, info
+
+
+def _write_manifest(resume, src, opts, model, lattice_info, *, start_frame):
+    resume.mkdir(parents=True, exist_ok=True)
+    data = {"fingerprint": json.loads(json.dumps(_fingerprint(src, opts))), "model": asdict(model),
+            "lattice": lattice_info, "start_frame": start_frame}
+    atomic_write(resume / _MANIFEST, lambda tmp: Path(tmp).write_text(json.dumps(data)))
+
+
+def _write_chunk(resume, rows, tracker, next_frame):
+    df = _concat(rows)
+    name = f"chunk_{int(df['frame'].iloc[0]):09d}"
+    state = {"next_frame": int(next_frame), "tracker": tracker.state()}
+    atomic_write(resume / f"{name}.state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
+    atomic_write(resume / f"{name}.parquet", lambda tmp: df.to_parquet(tmp, index=False))
+
+
+def _finish(rows, src, fps_, width, length, opts, model, lattice_info, t_start):
+    table = _concat(rows)
+    for c in ("frame", "node", "row", "col"):
+        table[c] = table[c].astype(np.int64)
+    table = table.sort_values(["frame", "node"], kind="stable").reset_index(drop=True)
+    elapsed = time.perf_counter() - t_start
+    table.attrs = {"fps": fps_, "width": int(width), "length": int(length), "units": "px", "source": str(src.path),
+                   "software_version": __version__,
+                   "parameters": {**opts, "ring_model": asdict(model) if model is not None else None},
+                   "reference_positions": (lattice_info or {}).get("reference_positions"),
+                   "spacing_px": (lattice_info or {}).get("spacing_px"),
+                   "lattice_angle_deg": (lattice_info or {}).get("lattice_angle_deg"),
+                   "summary": summarize(table, elapsed=elapsed)}
+    return table
