@@ -168,6 +168,34 @@ def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer
     return vis
 
 
+_noise_kernel = None
+
+
+def _add_noise(flat: np.ndarray, rng: np.random.Generator, sigma: float, shot: float) -> None:
+    """Add ``sqrt(sigma^2 + shot * max(I, 0)) * N(0, 1)`` to each value of ``flat`` in place.
+
+    One standard normal per value, drawn in order from ``rng`` (numba draws the same numbers as
+    ``rng.standard_normal(flat.size)``, 2-3x faster than numpy's float32 path, and without a buffer).
+    """
+    global _noise_kernel
+    if _noise_kernel is None:
+        import numba
+
+        @numba.njit(cache=True, nogil=True)
+        def kernel(img, gen, sig, sh):  # pragma: no cover - compiled
+            s2 = sig * sig
+            for k in range(img.size):
+                z = gen.standard_normal()
+                if sh > 0.0:
+                    v = img[k] if img[k] > 0 else np.float32(0.0)
+                    img[k] += np.float32(np.sqrt(s2 + sh * v) * z)
+                else:
+                    img[k] += np.float32(sig * z)
+
+        _noise_kernel = kernel
+    _noise_kernel(flat, rng, sigma, shot)
+
+
 _quantize_kernel = None
 
 
@@ -252,9 +280,9 @@ class ImagingChain:
             if e["jitter"] > 0:
                 gain = gain + e["jitter"] * effect_rng(self.seed, "flicker", k).standard_normal(len(t))
             self.flicker = gain.astype(np.float32)
-        self._noise_buf = None
+        self.noise = None
         if "sensor_noise" in names:
-            self._noise_buf = np.empty((h, w, 3), np.float32)
+            (self.noise,) = _named(self.effects, "sensor_noise")
 
     def _floor_texture(self):
         import cv2
@@ -317,15 +345,11 @@ class ImagingChain:
             image -= e["pivot"]
             image *= e["gain"]
             image += e["pivot"]
-        if self._noise_buf is not None:
-            (k, e), = _named(self.effects, "sensor_noise")
+        if self.noise is not None:
+            k, e = self.noise
             rng = effect_rng(self.seed, "sensor_noise", k, frame)
-            rng.standard_normal(out=self._noise_buf, dtype=np.float32)
-            if e["shot"] > 0:
-                self._noise_buf *= np.sqrt(e["sigma"] ** 2 + e["shot"] * np.maximum(image, 0.0))
-            else:
-                self._noise_buf *= e["sigma"]
-            image += self._noise_buf
+            image = np.ascontiguousarray(image)
+            _add_noise(image.reshape(-1), rng, float(e["sigma"]), float(e["shot"]))
         return image
 
     def finish(self, image: np.ndarray) -> np.ndarray:

@@ -213,7 +213,7 @@ def test_unnamed_effects_draw_no_random_numbers_and_allocate_nothing(monkeypatch
     assert calls == []
     chain = video.chain
     assert chain.background is None and chain.gain_map is None and chain.shake is None
-    assert chain.flicker is None and chain._noise_buf is None and video.sub_positions is None
+    assert chain.flicker is None and chain.noise is None and video.sub_positions is None
     video, _ = scene_video(small({"type": "sensor_noise"}, {"type": "gaussian_blur"}, {"type": "vignette"}))
     video.get_frame(0), video.get_frame(1)
     assert calls == ["sensor_noise", "sensor_noise"]
@@ -479,3 +479,16 @@ def test_render_tracks_puts_a_model_units_table_through_the_camera():
     table.attrs.pop("reference_positions")
     with pytest.raises(SceneError, match="reference_positions"):
         render_tracks(table, scene)
+
+
+def test_shot_noise_variance_grows_with_the_grey_level():
+    cam = {"resolution": [480, 240], "px_per_cm": 8.0}
+    _, clean = floats(small(camera=cam), frames=1)
+    _, noisy = floats(small({"type": "sensor_noise", "sigma": 2.0, "shot": 0.5}, camera=cam), frames=1)
+    d = noisy[0] - clean[0]
+    floor = np.abs(clean[0] - 32.0) < 1e-4
+    ring = np.abs(clean[0] - 235.0) < 1e-3
+    assert floor.sum() > 200000 and ring.sum() > 500
+    # variance sigma^2 + shot * I; relative error of a variance from n draws ~ sqrt(2 / n)
+    assert d[floor].var() == pytest.approx(4 + 0.5 * 32, rel=5 * np.sqrt(2 / floor.sum()))
+    assert d[ring].var() == pytest.approx(4 + 0.5 * 235, rel=5 * np.sqrt(2 / ring.sum()))
