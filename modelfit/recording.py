@@ -202,6 +202,32 @@ class SceneVideo:
                             bonds=self.bonds, bars=self.mapping.bars_px, visible=drawn,
                             background=self.background, out=self._canvas, engine=self.engine)
 
+    def _draw_blurred(self, sub_p, sub_t, drawn):
+        """Mean of the renders at the sub-frame positions; only the ladder's bounding box is redrawn."""
+        h, w = self.frame_shape[:2]
+        st, m = self.style, self.mapping
+        pts = np.vstack([sub_p.reshape(-1, 2), m.anchors_px, m.bars_px.reshape(-1, 2)])
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        pad = max(st.ring_outer_px, st.bar_width_px / 2,
+                  st.body_length_px / 2 + abs(st.body_offset_px) + st.marker_radius_px + abs(st.marker_offset_px)) + 3
+        x0, y0 = (max(int(np.floor(v)), 0) for v in pts.min(axis=0) - pad)
+        x1 = min(int(np.ceil(pts[:, 0].max() + pad)) + 1, w)
+        y1 = min(int(np.ceil(pts[:, 1].max() + pad)) + 1, h)
+        image = render_frame(np.zeros((0, 2)), np.zeros(0), st, shape=(h, w), background=self.background)
+        if x0 >= x1 or y0 >= y1:
+            return image
+        off = np.array([x0, y0], float)
+        bg = None if self.background is None else self.background[y0:y1, x0:x1]
+        acc = np.zeros((y1 - y0, x1 - x0, 3), np.float32)
+        crop = np.empty_like(acc)
+        for s in range(len(sub_p)):
+            ok = drawn & np.all(np.isfinite(sub_p[s]), axis=1)
+            acc += render_frame(sub_p[s] - off, sub_t[s], st, shape=acc.shape[:2], anchors=m.anchors_px - off,
+                                bonds=self.bonds, bars=m.bars_px - off, visible=ok, background=bg, out=crop,
+                                engine=self.engine)
+        image[y0:y1, x0:x1] = acc / np.float32(len(sub_p))
+        return image
+
     def get_float_frame(self, i: int) -> np.ndarray:
         """Frame ``i`` before quantization: (H, W, 3) float32 grey levels (a fresh array)."""
         return self._float_frame(i).copy()
@@ -213,11 +239,7 @@ class SceneVideo:
             raise VideoError(f"frame {i} is out of range; the scene has {len(self)} frames")
         drawn = self.drawn[i]
         if self.sub_positions is not None:
-            sub_p, sub_t = self.sub_positions[i], self.sub_theta[i]
-            acc = np.zeros(self.frame_shape, np.float32)
-            for s in range(len(sub_p)):
-                acc += self._draw(sub_p[s], sub_t[s], drawn & np.all(np.isfinite(sub_p[s]), axis=1))
-            image = acc / np.float32(len(sub_p))
+            image = self._draw_blurred(self.sub_positions[i], self.sub_theta[i], drawn)
         else:
             image = self._draw(self.positions[i], self.theta[i], drawn)
         self.chain.occlude(image, i, self.positions[i])
