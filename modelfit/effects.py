@@ -57,7 +57,8 @@ EFFECTS: dict[str, dict[str, Param]] = {
     },
     "motion_blur": {
         "exposure": Param(float, 0.5, 0, 1, "exposure as a fraction of the frame interval", lo_open=True),
-        "samples": Param(int, 7, 2, 200, "minimum number of sub-frame positions averaged"),
+        "samples": Param(int, 7, 2, 200, "sub-frame positions averaged (at least this many when the "
+                                                       "steps per frame allow; centred on the frame time)"),
     },
     "occlusion": {
         "node": Param(int, -1, -1, None, "occlude this node (a disc following it); -1: use region"),

@@ -68,7 +68,10 @@ def simulate_scene(scene: Scene, *, frames: int | None = None) -> SceneMotion:
 
     The burn-in is one run (its last state only); the recorded part is a second run from that state
     with a seed derived from ``[dynamics] seed``, saved once per frame, or every ``h`` steps when
-    motion blur is named (``h`` divides the steps per frame, so the frames are the same states).
+    motion blur is named (``h`` divides the steps per frame, so the frames are the same states, and
+    the simulator draws one normal per node and step whatever it saves, so the motion is the same).
+    The exposure window is centred on the frame time; the run is extended by half a window after
+    the last frame, and frame 0's window starts at frame 0 (the burn-in keeps only its last state).
 
     Parameters
     ----------
