@@ -32,6 +32,7 @@ exponentials are bounded by ``e^{1/2}`` on the support, so huge ``Pi`` cannot ov
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -321,15 +322,31 @@ def rail_theta1(pi, *, omega1_sq=1.0, kick=1e-7, rtol=1e-12):
     -------
     float
         ``theta_1`` in radians, ``0 <= theta_1 <= theta_0`` (``theta_1 = theta_0 = pi/2`` at
-        ``Pi = omega_1^2``). Accurate to ~1e-9 rad for ``Pi / omega_1^2 >= 1.01``.
+        ``Pi = omega_1^2``). Accurate to ~1e-9 rad for ``Pi / omega_1^2 >= 1.01``; for
+        ``Pi / omega_1^2 - 1 < 1e-3`` a near-threshold expansion is used
+        (``pi/2 - theta_1 = (2 - 0.2 (Pi/w - 1)) (pi/2 - theta_0)``, fitted to the integration).
     """
+    th0 = rail_theta0(pi, omega1_sq=omega1_sq)
+    return _theta1_rescaled(float(pi) / float(omega1_sq), float(th0), float(kick), float(rtol))
+
+
+#: Below ``Pi/w - 1 < _NEAR``, theta_1 uses the near-threshold expansion (see _theta1_rescaled).
+_NEAR = 1e-3
+
+
+@functools.lru_cache(maxsize=256)
+def _theta1_rescaled(pt, th0, kick, rtol):
+    """theta_1 at ``pt = Pi/w`` (cached: the densities call it repeatedly)."""
     from scipy.integrate import solve_ivp
 
-    th0 = rail_theta0(pi, omega1_sq=omega1_sq)
-    pt = float(pi) / float(omega1_sq)
     gap = np.pi / 2 - th0
-    if gap <= 1e-12:
+    if gap <= 0.0:
         return float(th0)
+    if pt - 1.0 < _NEAR:
+        # near threshold the orbit is a short hop symmetric about pi/2: measured
+        # (pi/2 - theta_1)/(pi/2 - theta_0) = 2 - 0.2 (pt - 1) + O((pt - 1)^2) for pt - 1 in
+        # [1e-3, 1e-2] (integration); the integration itself becomes too stiff below 1e-3.
+        return float(np.pi / 2 - gap * (2.0 - 0.2 * (pt - 1.0)))
 
     def rhs(_t, y):
         f = np.cos(y[1]) - y[0]
