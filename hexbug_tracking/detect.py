@@ -326,7 +326,9 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     radii = np.arange(0.4 * r_guess, 1.5 * r_guess, RAY_STEP_PX)
     floor = float(np.median(gray))
     profiles = np.array([_radial_profile(gray_full, cx, cy, radii) for cx, cy in centres]) - floor
-    main = strong[:, 2] >= 0.5 * score
+    # the ring model comes from the strongest candidates (as many as there are rings, if known)
+    main = np.zeros(len(strong), bool)
+    main[:n_expected if n_expected else max(1, int((strong[:, 2] >= 0.7 * score).sum()))] = True
     if contrast == "auto":
         sign = 1 if np.median(profiles[main].max(axis=1) + profiles[main].min(axis=1)) > 0 else -1
     else:

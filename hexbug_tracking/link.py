@@ -3,10 +3,10 @@
 :func:`assign_lattice` arranges the W * L ring centres of one frame into the W x L lattice: the two
 lattice directions come from the nearest-neighbour bonds (their angles, folded modulo 90 degrees),
 the long axis ``e_par`` is the direction holding L nodes (for W == L, the one closer to the image x
-axis), oriented to the right (x >= 0), and ``e_perp`` is ``e_par`` turned by +90 degrees in the image
-frame, i.e. pointing down. Columns are consecutive groups of W along ``e_par`` (robust to the
+axis), oriented to the right (down for a ladder within 17 degrees of vertical), and ``e_perp`` is
+perpendicular to it, oriented down (right for a near-horizontal ``e_perp``). Columns are consecutive groups of W along ``e_par`` (robust to the
 transverse swings of the ladder), rows are ordered along ``e_perp`` within a column: row 0 / col 0 is
-the top-left node as seen in the image.
+the top-left node as seen in the image (for a vertical ladder: column 0 on top, row 0 on the left).
 
 :class:`SiteTracker` then follows every site on its own: each ring is searched only around its
 predicted position (last position plus last velocity, within ``RingModel.margin``), so identities
@@ -62,6 +62,13 @@ def _fmt_positions(p, limit=8):
     return txt + (", ..." if len(p) > limit else "")
 
 
+def _orient(e, axis):
+    """Sign of a lattice direction: along +x (axis 0) or +y (axis 1) unless nearly perpendicular to it."""
+    if abs(e[axis]) >= 0.3:
+        return e if e[axis] > 0 else -e
+    return e if e[1 - axis] > 0 else -e
+
+
 def assign_lattice(centres: np.ndarray, width: int, length: int, *, source: str = "video") -> LatticeFit:
     """Arrange ring centres into a W x L lattice (see the module docstring).
 
@@ -93,10 +100,8 @@ def assign_lattice(centres: np.ndarray, width: int, length: int, *, source: str 
     phi0 = 0.25 * math.atan2(np.sin(4 * ang).sum(), np.cos(4 * ang).sum())
     options = []
     for a in (phi0, phi0 + math.pi / 2):
-        e_par = np.array([math.cos(a), math.sin(a)])
-        if e_par[0] < -1e-9 or (abs(e_par[0]) <= 1e-9 and e_par[1] < 0):
-            e_par = -e_par
-        e_perp = np.array([-e_par[1], e_par[0]])
+        e_par = _orient(np.array([math.cos(a), math.sin(a)]), 0)
+        e_perp = _orient(np.array([-e_par[1], e_par[0]]), 1)
         ext_par = np.ptp(centres @ e_par)
         ext_perp = np.ptp(centres @ e_perp)
         want = (length - 1) / max(width - 1, 1e-9)
@@ -116,13 +121,18 @@ def assign_lattice(centres: np.ndarray, width: int, length: int, *, source: str 
         for row in range(width):
             order[row * length + col] = members[row]
     p = centres[order].reshape(width, length, 2)
-    steps = []
+    steps, along = [], []
     if length > 1:
-        steps.append(np.hypot(*np.diff(p, axis=1).reshape(-1, 2).T))
+        d_row = np.diff(p, axis=1).reshape(-1, 2)
+        steps.append(np.hypot(*d_row.T))
+        along.append(d_row @ e_par)
     if width > 1:
-        steps.append(np.hypot(*np.diff(p, axis=0).reshape(-1, 2).T))
+        d_col = np.diff(p, axis=0).reshape(-1, 2)
+        steps.append(np.hypot(*d_col.T))
+        along.append(d_col @ e_perp)
     steps = np.concatenate(steps)
-    if np.any(steps < 0.5 * spacing) or np.any(steps > 1.8 * spacing):
+    along = np.concatenate(along)
+    if np.any(steps < 0.5 * spacing) or np.any(steps > 1.8 * spacing) or np.any(along < 0.5 * spacing):
         raise LatticeError(f"{source}: the {n} rings found do not form a {width} x {length} lattice (neighbour "
                            f"distances {steps.min():.0f}..{steps.max():.0f} px for a spacing of {spacing:.0f} px); "
                            "check --width/--length")

@@ -119,7 +119,8 @@ class VideoFile(FrameSource):
         self._cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG)
         if not self._cap.isOpened():
             self._cap.release()
-            raise VideoError(f"{path}: not a video FFmpeg can read (check the file type, or give a folder of images)")
+            raise VideoError(f"{path}: not a video FFmpeg can read (another file type, or an mp4 cut before its index); "
+                             "check the file, or give a folder of images")
         n = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
         w = int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         h = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))

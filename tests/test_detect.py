@@ -1,0 +1,242 @@
+"""Ring detection and sub-pixel refinement, Hexbug polarity, lattice assignment: against exact truth.
+
+Frames come from the scene renderer (analytic anti-aliasing, exact ring centres and angles). The
+targets are the issue's: clean frames 0.02 px / 0.5 degree, hard frames 0.15 px / 3 degrees. On a
+clean frame a ring offers ~220 edge points with ~0.05 px scatter each (pixel-phase of the
+bilinear profile), so the centre error is ~0.05 * sqrt(2 / 220) ~ 0.005 px: the tolerances leave a
+factor ~4 for the worst of 8-24 rings.
+"""
+
+import numpy as np
+import pytest
+
+from _scenes import ladder_video
+from hexbug_tracking.detect import RingModel, find_rings, measure_rings, parse_color, to_gray
+from hexbug_tracking.errors import LatticeError, ParameterError, VideoError
+from hexbug_tracking.link import assign_lattice, resolve_heading
+
+SMALL = dict(width=2, length=4, resolution=(640, 360))
+
+
+def _match(found, truth):
+    d = np.hypot(found[:, None, 0] - truth[None, :, 0], found[:, None, 1] - truth[None, :, 1])
+    return d.argmin(axis=1), d.min(axis=1)
+
+
+def _angle_err(a, b):
+    return np.angle(np.exp(1j * (a - b)))
+
+
+CLEAN_CASES = {
+    "light_10px_seed0": dict(px_per_cm=10.0, contrast="light_on_dark", seed=0),
+    "dark_10px_seed1": dict(px_per_cm=10.0, contrast="dark_on_light", seed=1),
+    "light_7px_seed2": dict(px_per_cm=7.0, contrast="light_on_dark", seed=2),
+    "dark_13px_seed3": dict(px_per_cm=13.0, contrast="dark_on_light", seed=3, resolution=(800, 400)),
+    "colours_seed4": dict(px_per_cm=10.0, contrast="light_on_dark", seed=4,
+                          appearance={"floor_colour": [90, 70, 60], "ring_colour": [250, 240, 200],
+                                      "body_colour": [40, 40, 40], "marker_colour": [40, 220, 60]}),
+}
+
+
+@pytest.fixture(scope="module", params=list(CLEAN_CASES))
+def clean(request):
+    kw = {**SMALL, **CLEAN_CASES[request.param]}
+    frames, pos, theta, vis = ladder_video(n_frames=2, **kw)
+    return request.param, kw, frames, pos, theta
+
+
+def test_find_rings_clean(clean):
+    name, kw, frames, pos, theta = clean
+    found = find_rings(frames[0], n_expected=8)
+    model = found.attrs["model"]
+    assert len(found) == 8
+    j, d = _match(found[["x", "y"]].to_numpy(), pos[0])
+    assert sorted(j) == list(range(8))
+    assert np.sqrt(np.mean(d ** 2)) < 0.02
+    k = kw["px_per_cm"]
+    assert model.r_in == pytest.approx(2.5 * k, abs=0.1)
+    assert model.r_out == pytest.approx(2.8 * k, abs=0.1)
+    assert model.sign == (1 if kw["contrast"] == "light_on_dark" else -1)
+    assert model.marker is not None
+
+
+@pytest.mark.parametrize("engine", ["numpy", "numba"])
+def test_measure_rings_clean(clean, engine):
+    name, kw, frames, pos, theta = clean
+    model = find_rings(frames[0], n_expected=8).attrs["model"]
+    # start 1.5 px off: within the model's search margin
+    res = measure_rings(frames[1], None, pos[1] + [1.0, -1.1], model, engine=engine)
+    assert res["ok"].all()
+    err = np.hypot(res["x"] - pos[1][:, 0], res["y"] - pos[1][:, 1])
+    assert np.sqrt(np.mean(err ** 2)) < 0.02
+    th, from_marker = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
+                                      np.full(8, np.nan), model.marker_area)
+    assert from_marker.all()
+    dth = _angle_err(th, theta[1])
+    assert np.degrees(np.sqrt(np.mean(dth ** 2))) < 0.5
+    assert np.all(np.abs(dth) < np.pi / 2)  # no head/tail flip
+
+
+def test_engines_agree(clean):
+    name, kw, frames, pos, theta = clean
+    model = find_rings(frames[0], n_expected=8).attrs["model"]
+    gray = to_gray(frames[1])
+    a = measure_rings(frames[1], gray, pos[1] + 0.7, model, engine="numpy")
+    b = measure_rings(frames[1], gray, pos[1] + 0.7, model, engine="numba")
+    np.testing.assert_array_equal(a["ok"], b["ok"])
+    np.testing.assert_array_equal(a["n_points"], b["n_points"])
+    for k in ("x", "y", "r_in", "r_out", "rms", "phi", "bx", "by"):
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=k)
+    for k in ("mx", "my", "marker_weight"):
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-3, err_msg=k)
+
+
+HARD_CASES = {
+    "inverted_noise_blur": dict(contrast="dark_on_light", effects=[{"type": "gaussian_blur", "sigma_px": 1.2},
+                                                                   {"type": "sensor_noise", "sigma": 5.0}]),
+    "low_contrast": dict(effects=[{"type": "contrast", "gain": 0.3}, {"type": "sensor_noise", "sigma": 2.0}]),
+    "motion_blur": dict(effects=[{"type": "motion_blur", "exposure": 0.5}, {"type": "sensor_noise", "sigma": 3.0}],
+                        amplitude_px=3.0),
+    "heavy_jpeg": dict(effects=[{"type": "sensor_noise", "sigma": 3.0}, {"type": "compression", "quality": 30}]),
+    "gradient_vignette_rotated": dict(rotation_deg=5.0, effects=[{"type": "illumination_gradient", "strength": 0.4},
+                                                                 {"type": "vignette", "strength": 0.3},
+                                                                 {"type": "sensor_noise", "sigma": 3.0}]),
+}
+
+
+@pytest.mark.parametrize("case", list(HARD_CASES))
+def test_hard_frames(case):
+    kw = {**SMALL, "seed": 7, **HARD_CASES[case]}
+    frames, pos, theta, vis = ladder_video(n_frames=3, **kw)
+    found = find_rings(frames[0], n_expected=8)
+    assert len(found) == 8
+    model = found.attrs["model"]
+    res = measure_rings(frames[2], None, pos[1], model)
+    assert res["ok"].all()
+    err = np.hypot(res["x"] - pos[2][:, 0], res["y"] - pos[2][:, 1])
+    assert np.sqrt(np.mean(err ** 2)) < 0.15
+    th, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
+                            theta[1], model.marker_area)
+    dth = _angle_err(th, theta[2])
+    assert np.degrees(np.sqrt(np.mean(dth ** 2))) < 3.0
+
+
+def test_occluded_ring_is_not_invented():
+    frames, pos, theta, vis = ladder_video(n_frames=1, seed=3, **SMALL,
+                                           effects=[{"type": "occlusion", "node": 5, "start_frame": 0, "n_frames": 1}])
+    model = find_rings(ladder_video(n_frames=1, seed=3, **SMALL)[0][0], n_expected=8).attrs["model"]
+    res = measure_rings(frames[0], None, pos[0], model)
+    assert not res["ok"][5] and np.isnan(res["x"][5]) and np.isnan(res["phi"][5])
+    assert res["ok"][np.arange(8) != 5].all()
+
+
+def test_missing_rings_found_count():
+    frames, pos, theta, vis = ladder_video(n_frames=1, seed=3, **SMALL,
+                                           effects=[{"type": "missing_node", "node": 2}])
+    found = find_rings(frames[0], n_expected=8)
+    assert len(found) == 7
+
+
+def test_blank_frame_has_no_ring():
+    with pytest.raises(VideoError, match="no ring"):
+        find_rings(np.full((200, 300, 3), 128, np.uint8))
+
+
+def test_given_radius_and_contrast():
+    frames, pos, theta, vis = ladder_video(n_frames=1, seed=5, **SMALL)
+    found = find_rings(frames[0], n_expected=8, ring_radius_px=28.0, contrast="light")
+    assert len(found) == 8
+    with pytest.raises(VideoError, match="no dark ring"):
+        find_rings(frames[0], n_expected=8, contrast="dark")
+    with pytest.raises(ParameterError):
+        find_rings(frames[0], contrast="grey")
+
+
+def test_roi_limits_the_search():
+    frames, pos, theta, vis = ladder_video(n_frames=1, seed=5, **SMALL)
+    x_cut = int(pos[0][:, 0].min() + pos[0][:, 0].max()) // 2
+    found = find_rings(frames[0], roi=(0, 0, x_cut, 360))
+    assert len(found) == 4 and np.all(found["x"] < x_cut)
+    with pytest.raises(ParameterError, match="roi"):
+        find_rings(frames[0], roi=(0, 0, 5000, 10))
+
+
+def test_parse_color():
+    assert parse_color("red") == (0.0, 0.0, 255.0)
+    assert parse_color("#ff8000") == (0.0, 128.0, 255.0)
+    assert parse_color("10,20,30") == (30.0, 20.0, 10.0)
+    assert parse_color(None) is None and parse_color("auto") is None
+    with pytest.raises(ParameterError, match="marker colour"):
+        parse_color("chartreuse-ish")
+    with pytest.raises(ParameterError):
+        parse_color((300, 0, 0))
+
+
+def test_given_marker_colour():
+    kw = {**SMALL, "seed": 4, "appearance": {"marker_colour": [30, 60, 230]}}
+    frames, pos, theta, vis = ladder_video(n_frames=1, **kw)
+    model = find_rings(frames[0], n_expected=8, marker_color=(30, 60, 230)).attrs["model"]
+    assert model.marker == (230.0, 60.0, 30.0)
+
+
+# ----------------------------------------------------------------------------- heading
+
+def test_resolve_heading_rules():
+    phi = np.array([0.3, 0.3, 0.3, 0.3, 0.3])
+    u = np.array([np.cos(0.3), np.sin(0.3)])
+    bx, by = np.zeros(5) + 2 * u[0], np.zeros(5) + 2 * u[1]          # body ahead along +u
+    mx = np.array([-10 * u[0], np.nan, np.nan, -10 * u[0], -10 * u[0]])  # marker behind (head at -u)
+    my = np.array([-10 * u[1], np.nan, np.nan, -10 * u[1], -10 * u[1]])
+    mw = np.array([20.0, 0.0, 0.0, 8.0, 8.0])
+    prev = np.array([np.nan, 0.3 + np.pi, np.nan, 0.3, np.nan])
+    th, used = resolve_heading(phi, bx, by, mx, my, mw, prev, 20.0)
+    # 0: strong marker decides; 1: no marker, continuity; 2: nothing, body side; 3: weak marker
+    # disagreeing with continuity loses; 4: weak marker with no history decides
+    expect = np.angle(np.exp(1j * np.array([0.3 + np.pi, 0.3 + np.pi, 0.3, 0.3, 0.3 + np.pi])))
+    np.testing.assert_allclose(_angle_err(th, expect), 0, atol=1e-12)
+    np.testing.assert_array_equal(used, [True, False, False, False, True])
+    assert np.all(th > -np.pi) and np.all(th <= np.pi)
+
+
+# ----------------------------------------------------------------------------- lattice
+
+def _grid(width, length, angle_deg=0.0, spacing=85.0, jitter=0.0, seed=0):
+    rows, cols = np.divmod(np.arange(width * length), length)
+    p = np.column_stack([cols, rows]) * spacing
+    a = np.radians(angle_deg)
+    rot = np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    p = p @ rot.T + 500 + np.random.default_rng(seed).normal(0, jitter, p.shape)
+    return p
+
+
+@pytest.mark.parametrize("width,length,angle", [(2, 12, 0.0), (2, 12, 5.0), (2, 12, -30.0), (3, 3, 10.0),
+                                                (1, 6, 3.0), (2, 5, 90.0), (4, 2, 0.0)])
+def test_assign_lattice(width, length, angle):
+    p = _grid(width, length, angle, jitter=6.0, seed=width + length)
+    perm = np.random.default_rng(1).permutation(len(p))
+    fit = assign_lattice(p[perm], width, length)
+    got = perm[fit.order]
+    if angle == 90.0:
+        # vertical ladder: column 0 on top (e_par down), row 0 on the left (e_perp to +x)
+        assert fit.e_par[1] > 0.99 and fit.e_perp[0] > 0.99
+        rows, cols = np.divmod(np.arange(width * length), length)
+        q = p[got]
+        assert np.all(np.diff(q[:, 1].reshape(width, length), axis=1) > 0)
+        assert np.all(np.diff(q[:, 0].reshape(width, length), axis=0) > 0)
+    else:
+        np.testing.assert_array_equal(got, np.arange(width * length))
+        assert np.degrees(fit.angle) == pytest.approx(angle, abs=3.0)
+    assert fit.spacing == pytest.approx(85.0, rel=0.15)
+
+
+def test_assign_lattice_count_mismatch_says_where():
+    p = _grid(2, 4)
+    with pytest.raises(LatticeError, match=r"found 7 rings, expected W x L = 2 x 4 = 8; rings at \(500, 500\)"):
+        assign_lattice(p[:7], 2, 4)
+
+
+def test_assign_lattice_wrong_shape():
+    # 8 rings as a 2 x 4 ladder are no 1 x 8 chain (and a 4 x 2 reading is the same ladder turned)
+    with pytest.raises(LatticeError, match="do not form a 1 x 8 lattice"):
+        assign_lattice(_grid(2, 4), 1, 8)
+    assign_lattice(_grid(2, 4), 4, 2)
