@@ -88,7 +88,9 @@ def simulate_scene(scene: Scene, *, frames: int | None = None) -> SceneMotion:
     from .simulate import simulate_ladder
 
     st, dyn = scene.structure, scene.dynamics
-    network = Ladder(st["width"], st["length"], st["prestretch"])
+    # lengths in l_a: the spacing matters only to the geometric (nonlinear) springs
+    spacing_la = scene.camera["lattice_spacing_cm"] / st["self_alignment_length_cm"]
+    network = Ladder(st["width"], st["length"], st["prestretch"], spacing=spacing_la)
     n_frames = scene.n_frames if frames is None else max(1, min(int(frames), scene.n_frames))
     spf, dt = scene.steps_per_frame, dyn["dt"]
     burn = int(round(dyn["burn_in"] / dt))

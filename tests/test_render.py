@@ -95,3 +95,16 @@ def test_unknown_engine_and_bad_canvas_raise():
         draw_shapes(np.zeros((4, 4, 3), np.float32), params, colours, verts, engine="cuda")
     with pytest.raises(ParameterError, match="float32"):
         draw_shapes(np.zeros((4, 4, 3)), params, colours, verts)
+
+
+@pytest.mark.slow
+def test_render_benchmark_quick(tmp_path):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_render import EFFECT_CASES, main
+
+    table = main(quick=True, outdir=tmp_path)
+    assert len(table) == 2 * (len(EFFECT_CASES) + 1) and (table["ms_per_frame"] > 0).all()
+    assert (tmp_path / "render_cost.csv").exists() and (tmp_path / "render_cost.png").exists()

@@ -492,3 +492,12 @@ def test_shot_noise_variance_grows_with_the_grey_level():
     # variance sigma^2 + shot * I; relative error of a variance from n draws ~ sqrt(2 / n)
     assert d[floor].var() == pytest.approx(4 + 0.5 * 32, rel=5 * np.sqrt(2 / floor.sum()))
     assert d[ring].var() == pytest.approx(4 + 0.5 * 235, rel=5 * np.sqrt(2 / ring.sum()))
+
+
+def test_dynamics_extra_options_reach_the_simulator():
+    base = simulate_scene(small())
+    nonlinear = simulate_scene(small(dynamics={"extra": {"nonlinear": True}}))
+    assert not np.array_equal(base.u, nonlinear.u)                 # geometric springs change the motion
+    assert np.abs(base.u - nonlinear.u).max() > 1e-6
+    with pytest.raises(SceneError, match="extra"):
+        simulate_scene(small(dynamics={"extra": {"bogus": 1}}))
