@@ -13,7 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from modelfit.rail import coarse_mode_limit_cycle  # noqa: E402
-from modelfit.theory import critical_activity, normal_form, onset_frequency, paper_normal_form  # noqa: E402
+from modelfit.theory import (critical_activity, normal_form, onset_frequency,  # noqa: E402
+                             paper_normal_form)
 
 HERE = Path(__file__).parent
 W = 1.0
@@ -34,8 +35,9 @@ def main():
             rows.append((d, delta, rel, lc.amplitude, pm.amplitude, pa.amplitude, nf.amplitude,
                          lc.frequency, om, nf.frequency, lc.drift))
     rows = np.array(rows)
-    lines = ["| D | Pi - Pi_c | (Pi-Pi_c)/Omega | measured amp. of m | paper main 2R | paper app. 2R "
-             "| corrected | corrected/measured - 1 | measured freq. | Omega | corrected freq. |",
+    lines = ["| D | Pi - Pi_c | (Pi-Pi_c)/Omega | measured amp. of m | paper main 2R "
+             "| paper app. 2R | corrected | corrected/measured - 1 | measured freq. | Omega "
+             "| corrected freq. |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r[0]:g} | {r[1]:.3g} | {r[2]:g} | {r[3]:.5f} | {r[4]:.4f} | {r[5]:.4f} "

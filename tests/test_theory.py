@@ -264,7 +264,8 @@ def test_rail_density_normalized_finite_and_symmetric(pi):
         norm = quad(f, -np.pi, np.pi, limit=200)[0]
     else:   # support: four copies of [0, theta_0], kink at theta_1
         th0, th1 = T.rail_theta0(pi), T.rail_theta1(pi)
-        norm = 4 * (quad(f, 0, th1)[0] + quad(f, th1, th0)[0]) if th1 > 0 else 4 * quad(f, 0, th0)[0]
+        pieces = [(0, th1), (th1, th0)] if th1 > 0 else [(0, th0)]
+        norm = 4 * sum(quad(f, a, b)[0] for a, b in pieces)
     assert norm == pytest.approx(1.0, abs=1e-8)
     np.testing.assert_allclose(p, p[::-1], atol=1e-12)           # theta -> -theta
     # evaluation exactly at and around the edge (where w - Pi sin^2 -> 0) stays finite
