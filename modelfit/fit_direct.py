@@ -1,0 +1,921 @@
+"""Direct estimate of the model parameters from the equations of motion (step 1 of ``hexbug fit``).
+
+In physical units the model ``eq:N_harmonic_approx`` reads::
+
+    du/dt     = v0 n - kappa M u
+    dtheta/dt = (1/l_a) n_perp . du/dt + sqrt(2 D_r) xi
+
+with ``v0 = F0/gamma``, ``kappa = k/gamma``; the dimensionless parameters are ``Pi = v0/(kappa l_a)``
+and ``D = D_r/kappa``. The estimator works on tracked frames sampled every ``dt``:
+
+* **Positions** (projected on the normal modes ``phi_k`` of the ideal ladder, where the equation is
+  diagonal): the exact solution over one frame with the polarity interpolated linearly between
+  frames (a first-order hold), ``q_k(t+1) = a_k q_k(t) + v0 [w0_k p_k(t) + w1_k p_k(t+1)] + c_k``
+  with ``a_k = exp(-kappa omega_k^2 dt)``: no finite-difference bias whatever ``kappa omega^2 dt``.
+  Localization noise on ``q_k(t)`` would bias ``kappa`` (errors in variables); the moment conditions
+  use the *previous* frame (``q_k(t-1)``, ``p_k(t-1)``) as instruments, whose noise is independent,
+  so the estimate is consistent with or without noise (generalized method of moments, profiled
+  over ``v0`` and the intercepts, one-dimensional search over ``log kappa``, or two-dimensional
+  with separate longitudinal and transverse factors).
+* **Localization noise** ``sigma_pos`` from the lag-1 autocovariance of the position residuals
+  (``-a_k sigma^2`` for white noise).
+* **Angles**: ``dtheta = (1/l_a) n_perp(theta_mid) . du + noise``: least squares of the angular
+  increments on ``n_perp . du``, with the attenuation of the regressor by the localization noise
+  removed (``2 sigma_pos^2`` per increment), and ``2 D_r dt`` from the residual variance plus twice
+  its lag-1 autocovariance (which cancels the ``2 sigma_theta^2`` of noisy angles; used only when
+  the autocovariance says the noise is there, otherwise the plain variance, which is twice as
+  precise).
+* **Uncertainties**: delete-a-block jackknife over ``n_blocks`` contiguous time blocks, on the
+  block sums of the cross-products (cheap: nothing is recomputed from the frames).
+
+A parameter the data cannot determine comes back as an :class:`Estimate` with
+``identifiable=False``, an unbounded interval and the reason, never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+import pandas as pd
+from scipy import optimize
+
+from hexbug_tracking.errors import ParameterError, TracksFileError
+from hexbug_tracking.lattice import Ladder, SpringNetwork, normal_modes
+
+__all__ = ["Estimate", "DirectFit", "TrackArrays", "tracks_to_arrays", "estimate_direct", "fit_direct",
+           "Z95", "MIN_FRAMES"]
+
+#: Two-sided 95 % normal quantile.
+Z95 = 1.959963984540054
+#: Fewer usable frames than this: nothing is estimated (every parameter flagged).
+MIN_FRAMES = 20
+#: Noise counts as detected when the lag-1 autocovariance is this many standard errors below 0.
+_NOISE_Z = 3.0
+#: A parameter whose relative standard error exceeds this is flagged as not identifiable.
+_MAX_REL_SE = 0.5
+#: Gaps up to this many frames are bridged by linear interpolation of the positions.
+MAX_GAP = 2
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One fitted parameter: a value with its 95 % interval, or the reason it cannot be fitted.
+
+    Falsy when the parameter is not identifiable (like scikit-image's ``FailedEstimation``).
+
+    Attributes
+    ----------
+    value : float or None
+        Point estimate; ``None`` when not identifiable.
+    interval : (float, float)
+        95 % interval; ``inf`` as upper bound when unbounded.
+    se : float
+        Standard error (``inf`` when unknown).
+    identifiable : bool
+    reason : str
+        Why it is not identifiable (empty otherwise).
+    unit : str
+    """
+
+    value: float | None
+    interval: tuple[float, float]
+    se: float = math.inf
+    identifiable: bool = True
+    reason: str = ""
+    unit: str = ""
+
+    def __bool__(self) -> bool:
+        return self.identifiable
+
+    def to_dict(self) -> dict:
+        hi = self.interval[1]
+        return {"value": self.value, "interval": [self.interval[0], None if not math.isfinite(hi) else hi],
+                "se": None if not math.isfinite(self.se) else self.se, "identifiable": self.identifiable,
+                "reason": self.reason, "unit": self.unit}
+
+    def __str__(self) -> str:
+        hi = self.interval[1]
+        his = "inf" if not math.isfinite(hi) else f"{hi:.4g}"
+        if not self.identifiable:
+            return f"not identifiable ({self.reason}); 95% interval [{self.interval[0]:.4g}, {his}]"
+        return f"{self.value:.4g} [{self.interval[0]:.4g}, {his}] {self.unit}".rstrip()
+
+
+def _positive_estimate(value, se, *, unit="", name="", lower_floor=0.0, reason_if_bad=None):
+    """An Estimate for a positive quantity from a value and a standard error."""
+    if reason_if_bad:
+        return Estimate(None, (lower_floor, math.inf), math.inf, False, reason_if_bad, unit)
+    if not (np.isfinite(value) and np.isfinite(se)):
+        return Estimate(None, (lower_floor, math.inf), math.inf, False, f"{name} could not be computed", unit)
+    value = float(value)
+    se = float(se)
+    if value <= 0 or se > _MAX_REL_SE * value:
+        lo = max(lower_floor, value - Z95 * se) if np.isfinite(se) else lower_floor
+        return Estimate(None, (float(lo), math.inf), se, False,
+                        f"{name} is not resolved by the data (estimate {value:.3g} +- {se:.2g})", unit)
+    return Estimate(value, (max(lower_floor, value - Z95 * se), value + Z95 * se), se, True, "", unit)
+
+
+@dataclass
+class TrackArrays:
+    """The tracks table as arrays in the lattice frame.
+
+    Attributes
+    ----------
+    positions : (T, N, 2) float array
+        Node positions in the lattice frame (x along the ladder, y across), units of the table; NaN
+        where not seen.
+    theta : (T, N) float array
+        Polarities in the lattice frame, radians; NaN where not seen.
+    dt : float
+        Sampling interval (time units of the table).
+    reference : (N, 2) float array or None
+        Exact reference positions in the lattice frame when the table carries them.
+    width, length : int
+    rotation : float
+        Angle (radians) of the lattice's long axis in the image frame.
+    spacing : float
+        Lattice spacing in the units of the table.
+    units : str
+        ``"model"`` or ``"px"``.
+    """
+
+    positions: np.ndarray
+    theta: np.ndarray
+    dt: float
+    reference: np.ndarray | None
+    width: int
+    length: int
+    rotation: float = 0.0
+    spacing: float = 1.0
+    units: str = "px"
+
+
+def _procrustes(points: np.ndarray, grid: np.ndarray):
+    """Similarity transform (rotation angle, scale, translation) mapping ``grid`` onto ``points``."""
+    ok = np.all(np.isfinite(points), axis=1)
+    if ok.sum() < 2:
+        raise TracksFileError("fewer than two nodes are ever seen: cannot locate the lattice")
+    p, g = points[ok], grid[ok]
+    pc, gc = p - p.mean(0), g - g.mean(0)
+    zp = pc[:, 0] + 1j * pc[:, 1]
+    zg = gc[:, 0] + 1j * gc[:, 1]
+    s = np.vdot(zg, zp) / np.vdot(zg, zg).real
+    angle, scale = float(np.angle(s)), float(abs(s))
+    return angle, scale, p.mean(0) - scale * _rot(angle) @ g.mean(0)
+
+
+def _rot(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+def tracks_to_arrays(table: pd.DataFrame, *, width: int, length: int) -> TrackArrays:
+    """Turn a tracks table into lattice-frame arrays for the estimators.
+
+    The lattice frame (long axis, spacing) comes from a least-squares fit of the ideal square
+    lattice to the exact reference positions of ``table.attrs["reference_positions"]`` when present
+    (simulations), else to the median position of each node over the recording. Frames missing from
+    the table become NaN rows; the sampling interval comes from the ``time`` column.
+
+    Parameters
+    ----------
+    table : DataFrame
+        A tracks table (see :mod:`hexbug_tracking.tracks`).
+    width, length : int
+        W and L of the ladder.
+
+    Returns
+    -------
+    TrackArrays
+    """
+    from hexbug_tracking.tracks import sampling_interval, validate_tracks
+
+    attrs = dict(table.attrs)
+    table = validate_tracks(table, width=width, length=length)
+    n = width * length
+    frames = table["frame"].to_numpy()
+    f0 = int(frames.min())
+    n_frames = int(frames.max()) - f0 + 1
+    if n_frames < 2:
+        raise TracksFileError("the tracks table has a single frame; a fit needs a time series")
+    dt = float(attrs["fps"]) ** -1 if attrs.get("fps") else sampling_interval(table)
+    pos = np.full((n_frames, n, 2), np.nan)
+    theta = np.full((n_frames, n), np.nan)
+    fi = frames - f0
+    node = table["node"].to_numpy()
+    pos[fi, node, 0] = table["x"].to_numpy()
+    pos[fi, node, 1] = table["y"].to_numpy()
+    theta[fi, node] = table["theta"].to_numpy()
+    bad = ~np.isfinite(theta) | ~np.all(np.isfinite(pos), axis=2)
+    pos[bad] = np.nan
+    theta[bad] = np.nan
+    rows, cols = np.divmod(np.arange(n), length)
+    grid = np.column_stack([cols, rows]).astype(float)
+    ref = attrs.get("reference_positions")
+    exact = ref is not None and np.shape(ref) == (n, 2)
+    if exact:
+        points = np.asarray(ref, dtype=float)
+    else:
+        with np.errstate(all="ignore"):
+            seen = np.isfinite(pos[..., 0])
+            points = np.full((n, 2), np.nan)
+            for i in range(n):
+                if seen[:, i].any():
+                    points[i] = np.median(pos[seen[:, i], i], axis=0)
+    angle, scale, _ = _procrustes(points, grid)
+    rot = _rot(-angle)
+    pos_l = pos @ rot.T
+    theta_l = np.mod(theta - angle + np.pi, 2 * np.pi) - np.pi
+    reference = points @ rot.T if exact else None
+    units = str(attrs.get("units", "px"))
+    return TrackArrays(pos_l, theta_l, dt, reference, width, length, angle, scale, units)
+
+
+# ----------------------------------------------------------------------------------------------
+# position equation
+# ----------------------------------------------------------------------------------------------
+
+def _hold_weights(lam: np.ndarray, dt: float):
+    """a = exp(-lam dt) and first-order-hold weights w0 (for p(t)) and w1 (for p(t+1))."""
+    h = lam * dt
+    a = np.exp(-h)
+    small = h < 1e-3
+    hs = np.where(small, 1.0, h)
+    # w0 = (1 - e^-h (1 + h)) / (lam^2 dt) = dt * (1 - e^-h(1+h)) / h^2
+    g0 = np.where(small, 0.5 - h / 3 + h * h / 8, (1 - a * (1 + hs)) / hs ** 2)
+    g_all = np.where(small, 1 - h / 2 + h * h / 6, -np.expm1(-hs) / hs)
+    return a, dt * g0, dt * (g_all - g0)
+
+
+def _complete_positions(pos: np.ndarray, theta: np.ndarray, network: SpringNetwork, max_gap: int):
+    """Bridge short gaps in time; rebuild nodes missing most of the time quasi-statically.
+
+    Returns positions (T, N, 2) and polarities (T, N) with as many complete frames as possible, and a
+    dict of what was done.
+    """
+    t_len, n, _ = pos.shape
+    pos = pos.copy()
+    theta = theta.copy()
+    info = {"interpolated_samples": 0, "rebuilt_nodes": []}
+    idx = np.arange(t_len)
+    for i in range(n):
+        ok = np.isfinite(theta[:, i])
+        if ok.all() or ok.sum() < 2:
+            continue
+        # lengths of the gaps
+        miss = ~ok
+        starts = np.flatnonzero(miss & ~np.r_[False, miss[:-1]])
+        stops = np.flatnonzero(miss & ~np.r_[miss[1:], False]) + 1
+        for a, b in zip(starts, stops):
+            if a == 0 or b == t_len or b - a > max_gap:
+                continue
+            seg = idx[a:b]
+            for d in range(2):
+                pos[seg, i, d] = np.interp(seg, [a - 1, b], [pos[a - 1, i, d], pos[b, i, d]])
+            dth = np.angle(np.exp(1j * (theta[b, i] - theta[a - 1, i])))
+            theta[seg, i] = theta[a - 1, i] + dth * (seg - a + 1) / (b - a + 1)
+            info["interpolated_samples"] += b - a
+    theta = np.mod(theta + np.pi, 2 * np.pi) - np.pi
+    seen_frac = np.isfinite(theta).mean(axis=0)
+    lost = np.flatnonzero(seen_frac < 0.5)
+    if 0 < len(lost) < n // 2:
+        # quasi-static reconstruction: u_lost = -M_ll^-1 M_lo u_obs (no active force on the lost node)
+        from hexbug_tracking.lattice import dynamical_matrix
+
+        m = dynamical_matrix(network).toarray()
+        lost_dof = np.ravel(np.column_stack([2 * lost, 2 * lost + 1]))
+        keep_dof = np.setdiff1d(np.arange(2 * n), lost_dof)
+        gain = -np.linalg.solve(m[np.ix_(lost_dof, lost_dof)], m[np.ix_(lost_dof, keep_dof)])
+        info["rebuilt_nodes"] = [int(i) for i in lost]
+        info["_rebuild"] = (lost, lost_dof, keep_dof, gain)
+    return pos, theta, info
+
+
+def _block_sums(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """Sums of ``values`` (T, ...) over contiguous time blocks starting at ``starts``."""
+    return np.add.reduceat(values, starts, axis=0)
+
+
+def _grams_numpy(q, p, obs, a, w0, w1, starts):
+    """Reference: response F by recursion, then per-block Grams of [q, F, 1, a^t] (B, K, 4, 4)."""
+    t_len, k = q.shape
+    f = np.empty_like(p)
+    f[0] = w1 * p[0]
+    for t in range(1, t_len):
+        f[t] = a * f[t - 1] + w0 * p[t - 1] + w1 * p[t]
+    with np.errstate(under="ignore"):
+        tr = a[None, :] ** np.arange(t_len)[:, None]
+    w = obs[:, None, None] * np.stack([q, f, np.ones_like(f), tr], axis=-1)
+    wt = np.ascontiguousarray(w.transpose(1, 2, 0))                 # (K, 4, T)
+    bounds = list(starts) + [t_len]
+    return np.stack([wt[:, :, s:e] @ wt[:, :, s:e].transpose(0, 2, 1) for s, e in zip(bounds[:-1], bounds[1:])])
+
+
+@numba.njit(cache=True)
+def _grams_numba(q, p, obs, a, w0, w1, starts):
+    """Compiled kernel of :func:`_grams_numpy` (same recursion, same sums)."""
+    t_len, k = q.shape
+    nb = starts.size
+    g = np.zeros((nb, k, 4, 4))
+    f = np.zeros(k)
+    tr = np.ones(k)
+    b = 0
+    for t in range(t_len):
+        while b + 1 < nb and t >= starts[b + 1]:
+            b += 1
+        for m in range(k):
+            if t == 0:
+                f[m] = w1[m] * p[0, m]
+            else:
+                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
+                tr[m] = tr[m] * a[m]
+                if tr[m] < 1e-300:
+                    tr[m] = 0.0
+        if obs[t] > 0:
+            for m in range(k):
+                qq = q[t, m]
+                ff = f[m]
+                ee = tr[m]
+                gb = g[b, m]
+                gb[0, 0] += qq * qq
+                gb[0, 1] += qq * ff
+                gb[0, 2] += qq
+                gb[0, 3] += qq * ee
+                gb[1, 1] += ff * ff
+                gb[1, 2] += ff
+                gb[1, 3] += ff * ee
+                gb[2, 2] += 1.0
+                gb[2, 3] += ee
+                gb[3, 3] += ee * ee
+    for b in range(nb):
+        for m in range(k):
+            for i in range(4):
+                for j in range(i):
+                    g[b, m, i, j] = g[b, m, j, i]
+    return g
+
+
+class _OutputError:
+    """Output-error fit of the position equation in the mode basis.
+
+    ``q_k(t) = v0 F_k(t; lam_k) + r_k + s_k exp(-lam_k t dt) + e_k(t)`` where ``F_k`` is the exact
+    response of mode ``k`` (rate ``lam_k = kappa omega_k^2``) to the measured polarity projection
+    ``p_k`` (first-order hold between frames), ``r_k`` the reference (fitted unless known) and
+    ``s_k`` the initial transient. The regressors are built from the angles only, so localization
+    noise on the positions is plain output noise: least squares stays unbiased, at any frame
+    interval.
+    """
+
+    def __init__(self, q, obs, p, omega2, kind_perp, dt, ref_known, starts, engine="numba"):
+        self.engine = engine
+        self.q = np.where(obs[:, None], q, 0.0)
+        self.obs = obs.astype(float)
+        self.p = p
+        self.omega2 = omega2
+        self.kind_perp = kind_perp
+        self.dt = dt
+        self.ref_known = ref_known
+        self.starts = starts
+        self.tt = np.arange(len(q)) * dt
+        self._cache = {}
+
+    def kappas(self, log_kappa):
+        lk = np.atleast_1d(log_kappa)
+        return np.where(self.kind_perp, np.exp(lk[-1]), np.exp(lk[0]))
+
+    def response(self, lam):
+        """F (T, K) for the rates lam (K,)."""
+        from scipy.signal import lfilter
+
+        a, w0, w1 = _hold_weights(lam, self.dt)
+        f = np.empty_like(self.p)
+        for k in range(len(lam)):
+            f[:, k] = lfilter([w1[k], w0[k]], [1.0, -a[k]], self.p[:, k])
+        return f  # same recursion as the Gram kernels: f[0] = w1 p[0], f[t] = a f[t-1] + w0 p[t-1] + w1 p[t]
+
+    def block_grams(self, lam):
+        """Per-block sums of the products of [q, F, 1, transient] per mode: (B, K, 4, 4)."""
+        key = tuple(np.round(np.log(lam), 12))
+        if key in self._cache:
+            return self._cache[key]
+        a, w0, w1 = _hold_weights(lam, self.dt)
+        if self.engine == "numba":
+            g = _grams_numba(self.q, self.p, self.obs, a, w0, w1, self.starts.astype(np.int64))
+        else:
+            g = _grams_numpy(self.q, self.p, self.obs, a, w0, w1, self.starts)
+        if len(self._cache) > 400:
+            self._cache.clear()
+        self._cache[key] = g
+        return g
+
+    def profile(self, g):
+        """Per-mode profiled sums (S_qq, S_qF, S_FF) from Grams (K, 4, 4) after removing the nuisances."""
+        nz = [3] if self.ref_known else [2, 3]
+        zz = g[:, nz][:, :, nz]
+        zinv = np.linalg.pinv(zz)
+        zq = g[:, nz, 0]
+        zf = g[:, nz, 1]
+        sqq = g[:, 0, 0] - np.einsum("kz,kzy,ky->k", zq, zinv, zq)
+        sqf = g[:, 0, 1] - np.einsum("kz,kzy,ky->k", zq, zinv, zf)
+        sff = g[:, 1, 1] - np.einsum("kz,kzy,ky->k", zf, zinv, zf)
+        return sqq, sqf, sff
+
+    def solve_sums(self, g):
+        """v0, SSE and per-mode nuisances from a summed Gram (K, 4, 4)."""
+        sqq, sqf, sff = self.profile(g)
+        den = sff.sum()
+        v0 = sqf.sum() / den if den > 0 else 0.0
+        sse = sqq - 2 * v0 * sqf + v0 ** 2 * sff
+        return float(v0), float(max(sse.sum(), 0.0)), sse, float(den)
+
+    def sse(self, log_kappa, drop=None):
+        g = self.block_grams(self.kappas(log_kappa) * self.omega2)
+        gs = g.sum(0) if drop is None else g.sum(0) - g[drop]
+        return self.solve_sums(gs)[1]
+
+    def nuisances(self, log_kappa, v0):
+        """r_k and s_k at the full-data optimum."""
+        g = self.block_grams(self.kappas(log_kappa) * self.omega2).sum(0)
+        nz = [3] if self.ref_known else [2, 3]
+        zz = g[:, nz][:, :, nz]
+        rhs = g[:, nz, 0] - v0 * g[:, nz, 1]
+        coef = np.einsum("kzy,ky->kz", np.linalg.pinv(zz), rhs)
+        if self.ref_known:
+            return np.zeros(len(self.omega2)), coef[:, 0]
+        return coef[:, 0], coef[:, 1]
+
+    def fitted(self, log_kappa, v0):
+        """Model displacements q - r (T, K) from the fitted response and transient."""
+        lam = self.kappas(log_kappa) * self.omega2
+        r, s = self.nuisances(log_kappa, v0)
+        a, w0, w1 = _hold_weights(lam, self.dt)
+        f = self.response(lam)
+        with np.errstate(under="ignore"):
+            tr = a[None, :] ** np.arange(len(f))[:, None]
+        return v0 * f + s * tr, r
+
+
+def _jackknife_positions(oe: _OutputError, lk, separate: bool, n_blocks: int):
+    """Delete-a-block optima (log kappa, v0) from a quadratic fit of the SSE on a small grid.
+
+    The per-block Grams are computed once per grid point, so each deletion costs nothing; the grid
+    is widened until every deletion's optimum lies inside it.
+    """
+    lk = np.atleast_1d(np.asarray(lk, float))
+    half = 0.01
+    omega2, perp = oe.omega2, oe.kind_perp
+    for _ in range(6):
+        offs = np.linspace(-half, half, 5)
+        grams = [oe.block_grams(np.exp(lk[0] + o) * omega2) if not separate else None for o in offs]
+        out, inside = [], True
+        if not separate:
+            tot = [g.sum(0) for g in grams]
+            for b in range(n_blocks):
+                vals = np.array([oe.solve_sums(t - g[b])[1] for t, g in zip(tot, grams)])
+                v0s = np.array([oe.solve_sums(t - g[b])[0] for t, g in zip(tot, grams)])
+                c2, c1, c0 = np.polyfit(offs, vals, 2)
+                x = -c1 / (2 * c2) if c2 > 0 else offs[int(np.argmin(vals))]
+                inside &= abs(x) <= half
+                out.append((np.array([lk[0] + x]), float(np.polyval(np.polyfit(offs, v0s, 2), x))))
+        else:
+            gpar = [oe.block_grams(np.exp(lk[0] + o) * omega2) for o in offs]
+            gperp = [oe.block_grams(np.exp(lk[-1] + o) * omega2) for o in offs]
+            pts = [(i, j) for i in range(5) for j in range(5)]
+            comb = {(i, j): np.where(perp[None, :, None, None], gperp[j], gpar[i]) for i, j in pts}
+            design = np.array([[1, offs[i], offs[j], offs[i] ** 2, offs[i] * offs[j], offs[j] ** 2] for i, j in pts])
+            for b in range(n_blocks):
+                vals = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[1] for ij in pts])
+                c = np.linalg.lstsq(design, vals, rcond=None)[0]
+                hess = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+                try:
+                    x = -np.linalg.solve(hess, c[1:3])
+                except np.linalg.LinAlgError:
+                    x = np.zeros(2)
+                inside &= bool(np.all(np.abs(x) <= half))
+                v0s = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[0] for ij in pts])
+                cv = np.linalg.lstsq(design, v0s, rcond=None)[0]
+                v0b = float(cv @ np.array([1, x[0], x[1], x[0] ** 2, x[0] * x[1], x[1] ** 2]))
+                out.append((lk + x, v0b))
+        if inside:
+            break
+        half *= 4
+    return out
+
+
+def _minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
+    """Grid + Brent on log kappa (or coordinate-wise for the par/perp pair)."""
+    def one_d(f, a, b, n):
+        grid = np.linspace(a, b, n)
+        vals = np.array([f(x) for x in grid])
+        i = int(np.argmin(vals))
+        res = optimize.minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]), method="bounded",
+                                       options={"xatol": 1e-6})
+        return float(res.x), i in (0, n - 1)
+    if not separate:
+        x, edge = one_d(fun, lo, hi, n_grid) if start is None else one_d(fun, start[0] - 0.3, start[0] + 0.3, 7)
+        return np.array([x]), edge
+    x = np.array([0.5 * (lo + hi)] * 2) if start is None else np.array(start, float)
+    edge = False
+    for it in range(4):
+        for j in range(2):
+            def fj(v, j=j):
+                y = x.copy(); y[j] = v
+                return fun(y)
+            if start is None and it == 0:
+                x[j], e = one_d(fj, lo, hi, n_grid)
+            else:
+                x[j], e = one_d(fj, x[j] - 0.3, x[j] + 0.3, 7)
+            edge |= e
+    return x, edge
+
+
+# ----------------------------------------------------------------------------------------------
+# angle equation
+# ----------------------------------------------------------------------------------------------
+
+def _angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
+    """Predicted drift regressor of the angular increments, from the state at t only.
+
+    ``x_t,i = n_perp(theta_t,i) . [u_pred(t+1) - u(t)]_i``: the displacement increment the position
+    equation predicts over one frame from the state at ``t`` with the polarities held (exact in each
+    mode), so ``dtheta ~ x / l_a``. Only time-``t`` quantities enter, so the regressor does not
+    respond to the angular noise of the interval (the observed increment would: fast modes follow
+    the polarities within the frame). Returns x (T-1, N), the noise-variance factor v (T-1, N) (the
+    variance of x is ``v sigma_pos^2`` for white localization noise), and the increments y (T-1, N).
+    """
+    t_len, n = theta.shape
+    one_a = 1.0 - a
+    dq = -one_a * q + c + v0 * (one_a / lam) * p                   # (T, K)
+    du = (dq @ phi.T).reshape(t_len, n, 2)
+    npx, npy = -np.sin(theta), np.cos(theta)
+    x = npx * du[..., 0] + npy * du[..., 1]
+    b = (phi * one_a) @ phi.T                                      # (2N, 2N) = I - A
+    b2 = b @ b
+    bxx = np.diag(b2)[0::2]
+    byy = np.diag(b2)[1::2]
+    bxy = np.array([b2[2 * i, 2 * i + 1] for i in range(n)])
+    v = npx ** 2 * bxx + npy ** 2 * byy + 2 * npx * npy * bxy
+    y = np.angle(np.exp(1j * (theta[1:] - theta[:-1])))
+    ok = complete[:-1, None] & np.isfinite(y) & np.isfinite(theta[:-1])
+    x, v = x[:-1], v[:-1]
+    # terms of the sampling-interval correction of the noise (see _noise_time): n . (kappa M u) and
+    # n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp, m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2
+    r = c / np.where(one_a > 0, one_a, 1.0)
+    kmu = (((q - r) * lam) @ phi.T).reshape(t_len, n, 2)
+    nmu = (np.cos(theta) * kmu[..., 0] + np.sin(theta) * kmu[..., 1])[:-1]
+    dt = -np.log(a[0]) / lam[0]
+    h = lam * dt
+    m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
+    bm = (phi * m) @ phi.T
+    mxx, myy = np.diag(bm)[0::2], np.diag(bm)[1::2]
+    mxy = np.array([bm[2 * i, 2 * i + 1] for i in range(n)])
+    mm = (npx ** 2 * mxx + npy ** 2 * myy + 2 * npx * npy * mxy)[:-1]
+    z = lambda arr: np.where(ok, arr, 0.0)
+    return z(x), z(v), z(y), ok, z(nmu), z(mm)
+
+
+def _angle_block_stats(x, v, y, ok, blocks, n_blocks, nmu, mm):
+    """Block sums for the angular regression dtheta = beta x + noise (x from :func:`_angle_regressor`)."""
+    ok1 = ok[:-1] & ok[1:]
+    b = blocks[:-1]
+    out = {}
+    for name, val in (("n", ok.astype(float)), ("xx", x * x), ("xy", x * y), ("yy", y * y), ("v", v),
+                      ("nmu", nmu), ("mm", mm)):
+        out[name] = np.bincount(b, weights=val.sum(axis=1), minlength=n_blocks)
+    b1 = blocks[:-2]
+    for name, val in (("n1", ok1.astype(float)), ("xx1", x[:-1] * x[1:] * ok1),
+                      ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
+        out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
+    return out
+
+
+def _angle_solve(s, sigma2, noise_on):
+    """beta, residual variance g0 and lag-1 autocovariance g1 from summed stats."""
+    n, n1 = s["n"], max(s["n1"], 1.0)
+    sxx_c = s["xx"] - (sigma2 * s["v"] if noise_on else 0.0)
+    if s["xx"] <= 0 or sxx_c <= 0.05 * s["xx"]:
+        beta = 0.0 if s["xx"] <= 0 else s["xy"] / s["xx"]
+        attenuation_ok = False
+    else:
+        beta = s["xy"] / sxx_c
+        attenuation_ok = True
+    g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
+    g1 = (s["yy1"] - beta * s["xy1"] + beta ** 2 * s["xx1"]) / n1
+    return beta, g0, g1, attenuation_ok
+
+
+# ----------------------------------------------------------------------------------------------
+# result
+# ----------------------------------------------------------------------------------------------
+
+@dataclass
+class DirectFit:
+    """Result of :func:`estimate_direct`.
+
+    Attributes
+    ----------
+    Pi, D : Estimate
+        Dimensionless elasto-active coupling ``v0/(kappa l_a)`` and noise ``D_r/kappa``.
+    physical : dict of str -> Estimate
+        ``v0``, ``kappa`` (and ``kappa_perp_factor`` with separate stiffness), ``l_a``, ``D_r``,
+        ``sigma_pos``, ``sigma_theta``, with units.
+    diagnostics : dict
+        Counts, noise detection, warnings (``list`` of str), block estimates.
+    seconds : float
+        Wall time of the estimate.
+    """
+
+    Pi: Estimate
+    D: Estimate
+    physical: dict
+    diagnostics: dict
+    seconds: float = 0.0
+    units: dict = field(default_factory=dict)
+    replicas: dict = field(default_factory=dict)  # jackknife (delete-a-block) values, for tests
+
+    @property
+    def identifiable(self) -> bool:
+        return bool(self.Pi) and bool(self.D)
+
+    def to_dict(self) -> dict:
+        return {"Pi": self.Pi.to_dict(), "D": self.D.to_dict(),
+                "physical": {k: v.to_dict() for k, v in self.physical.items()},
+                "diagnostics": self.diagnostics, "seconds": self.seconds, "units": self.units}
+
+
+def _failed(reason, units, seconds, diagnostics):
+    bad = Estimate(None, (0.0, math.inf), math.inf, False, reason)
+    phys = {k: Estimate(None, (0.0, math.inf), math.inf, False, reason, u) for k, u in
+            (("v0", units["velocity"]), ("kappa", units["rate"]), ("l_a", units["length"]),
+             ("D_r", units["rate"]), ("sigma_pos", units["length"]), ("sigma_theta", "rad"))}
+    diagnostics = {**diagnostics, "warnings": diagnostics.get("warnings", []) + [reason]}
+    return DirectFit(bad, bad, phys, diagnostics, seconds, units)
+
+
+def _unit_names(units: str) -> dict:
+    if units == "model":
+        return {"length": "l_a", "time": "gamma/k", "velocity": "l_a k/gamma", "rate": "k/gamma"}
+    return {"length": "px", "time": "s", "velocity": "px/s", "rate": "1/s"}
+
+
+def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, network: SpringNetwork,
+                    reference: np.ndarray | None = None, separate_stiffness: bool = False,
+                    noise_correction: str = "auto", n_blocks: int = 20, units: str = "px",
+                    max_gap: int = MAX_GAP) -> DirectFit:
+    """Direct estimate of ``v0, kappa, l_a, D_r`` (hence ``Pi``, ``D``) from lattice-frame arrays.
+
+    Parameters
+    ----------
+    positions : (T, N, 2) float array
+        Node positions in the lattice frame (x along the ladder), any length unit; NaN when unseen.
+    theta : (T, N) float array
+        Polarities in the lattice frame, radians; NaN when unseen.
+    dt : float
+        Sampling interval, time units of the data.
+    network : SpringNetwork
+        The ideal ladder (its normal modes give the dynamical matrix ``M`` in units of k).
+    reference : (N, 2) float array, optional
+        Exact reference positions (simulations); else fitted as intercepts.
+    separate_stiffness : bool
+        Fit separate rates for the longitudinal (``kappa``) and transverse (``kappa_perp``) modes;
+        ``Pi`` and ``D`` then use ``kappa``, and ``kappa_perp_factor = kappa_perp/kappa`` scales the
+        transverse part of ``M`` (the effective ``omega_1^2``).
+    noise_correction : {"auto", "on", "off"}
+        Localization-noise correction of the angular regression: ``auto`` applies it when the
+        lag-1 autocovariances show the noise (more than 3 standard errors); ``off`` shows the
+        uncorrected (biased) estimate.
+    n_blocks : int
+        Time blocks of the jackknife.
+    units : {"px", "model"}
+        Only names the units of the physical parameters.
+
+    Returns
+    -------
+    DirectFit
+    """
+    t0 = _time.perf_counter()
+    if noise_correction not in ("auto", "on", "off"):
+        raise ParameterError(f"noise_correction must be 'auto', 'on' or 'off', got {noise_correction!r}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ParameterError(f"the sampling interval dt must be positive, got {dt}")
+    positions = np.asarray(positions, dtype=float)
+    theta = np.asarray(theta, dtype=float)
+    t_len, n = theta.shape
+    if positions.shape != (t_len, n, 2) or n != network.n_nodes:
+        raise ParameterError(f"positions {positions.shape} and theta {theta.shape} do not match a network of "
+                             f"{network.n_nodes} nodes")
+    un = _unit_names(units)
+    diag: dict = {"frames": int(t_len), "nodes": int(n), "dt": float(dt), "warnings": []}
+    modes = normal_modes(network)
+    if modes.is_floppy:
+        raise ParameterError("the ladder has zero (floppy) modes (prestretch 1?): the stiffness cannot be fitted")
+    omega2 = modes.omega2
+    kind_perp = modes.kind == "transverse"
+    phi = modes.vectors                                              # (2N, K)
+
+    pos_c, th_c, info = _complete_positions(positions, theta, network, max_gap)
+    diag["interpolated_samples"] = info["interpolated_samples"]
+    diag["rebuilt_nodes"] = info["rebuilt_nodes"]
+    if info["rebuilt_nodes"]:
+        diag["warnings"].append(f"node(s) {info['rebuilt_nodes']} seen in < 50 % of frames: rebuilt quasi-statically "
+                                "from their neighbours for the position equation")
+    # complete frames
+    u_full = pos_c.reshape(t_len, 2 * n).copy()
+    p_full = np.column_stack([np.cos(th_c), np.sin(th_c)]).reshape(t_len, n, 2)
+    p_full = np.stack([np.cos(th_c), np.sin(th_c)], axis=-1).reshape(t_len, 2 * n)
+    if "_rebuild" in info:
+        lost, lost_dof, keep_dof, gain = info["_rebuild"]
+        ref_flat = None if reference is None else np.asarray(reference, float).ravel()
+        base = ref_flat if ref_flat is not None else np.nanmedian(u_full, axis=0)
+        # nodes never seen: their reference from the lattice fit of the others is not needed (the
+        # intercepts absorb it); use the displacement of the observed ones
+        uu = u_full - np.where(np.isfinite(base), base, 0.0)
+        okk = np.all(np.isfinite(uu[:, keep_dof]), axis=1)
+        rebuilt = np.full((t_len, len(lost_dof)), np.nan)
+        rebuilt[okk] = uu[okk][:, keep_dof] @ gain.T
+        u_full[:, lost_dof] = rebuilt + np.where(np.isfinite(base[lost_dof]), base[lost_dof], 0.0)
+        # the lost nodes' polarity is unknown: use the mean polarity of the others (weight 1/N)
+        mean_n = np.nanmean(np.where(np.isfinite(p_full), p_full, np.nan).reshape(t_len, n, 2), axis=1) \
+            if okk.any() else np.zeros((t_len, 2))
+        for i in lost:
+            p_full[:, 2 * i:2 * i + 2] = np.where(np.isfinite(p_full[:, 2 * i:2 * i + 2]), p_full[:, 2 * i:2 * i + 2], mean_n)
+    complete = np.all(np.isfinite(u_full), axis=1) & np.all(np.isfinite(p_full), axis=1)
+    n_obs = int(complete.sum())
+    diag["position_samples"] = n_obs
+    n_blocks = int(max(2, min(n_blocks, n_obs // 10 if n_obs else 2)))
+    starts = (np.arange(n_blocks) * t_len) // n_blocks
+    blocks = np.searchsorted(starts, np.arange(t_len), side="right") - 1
+    diag["jackknife_blocks"] = n_blocks
+    if n_obs < MIN_FRAMES:
+        return _failed(f"only {n_obs} complete frames (need >= {MIN_FRAMES}): too few frames to fit",
+                       un, _time.perf_counter() - t0, diag)
+    # polarity series for the response filter: hold the last value over what is still missing
+    p_fill = pd.DataFrame(p_full).ffill().bfill().to_numpy()
+    ref_flat = None if reference is None else np.asarray(reference, float).ravel()
+    u_disp = u_full - (ref_flat if ref_flat is not None else 0.0)
+    q = np.where(complete[:, None], np.where(np.isfinite(u_disp), u_disp, 0.0) @ phi, 0.0)
+    p = p_fill @ phi
+    oe = _OutputError(q, complete, p, omega2, kind_perp, dt, reference is not None, starts)
+    lo = math.log(1e-4 / (dt * omega2.max()))
+    hi = math.log(50.0 / (dt * omega2.min()))
+    fun = lambda x: oe.sse(x)
+    lk, edge = _minimize_log_kappa(fun, lo, hi, separate_stiffness)
+    v0, sse, sse_k, sff = oe.solve_sums(oe.block_grams(oe.kappas(lk) * omega2).sum(0))
+    if edge:
+        diag["warnings"].append("the stiffness rate sits at the edge of its search range")
+    n_res = n_obs * len(omega2)
+    sigma2 = sse / max(n_res - len(omega2) * (1 if reference is not None else 2) - 2, 1)
+    diag["position_residual_rms"] = math.sqrt(sigma2)
+    jk_pos = _jackknife_positions(oe, lk, separate_stiffness, n_blocks)
+
+    # angle regression on the drift predicted from the model-filtered state at t
+    q_model, r_fit = oe.fitted(lk, v0)
+    lam = oe.kappas(lk) * omega2
+    a = np.exp(-lam * dt)
+    theta_ok = np.isfinite(theta)
+    th0 = np.where(theta_ok, theta, 0.0)
+    valid_state = np.ones(t_len, bool)
+    ax, av, ay, aok, anmu, amm = _angle_regressor(q_model, p, th0, valid_state, phi, a, lam, v0, np.zeros_like(lam))
+    aok &= theta_ok[:-1] & theta_ok[1:]
+    ax, ay, anmu, amm = (np.where(aok, arr, 0.0) for arr in (ax, ay, anmu, amm))
+    av = np.zeros_like(ax)
+    ang = _angle_block_stats(ax, av, ay, aok, blocks, n_blocks, anmu, amm)
+    angsum = {k: v.sum() for k, v in ang.items()}
+    diag["angle_increments"] = int(angsum["n"])
+    diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
+
+    beta0, g0_0, g1_0, _ = _angle_solve(angsum, 0.0, False)
+    ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
+    if noise_correction == "auto":
+        noise_on = bool(ang_noise_z > _NOISE_Z)
+    else:
+        noise_on = noise_correction == "on"
+    diag["noise_correction"] = noise_on
+    diag["noise_detection_z"] = float(ang_noise_z)
+
+    def derive(lkk, v0_, angs):
+        kappa = float(np.exp(lkk[0]))
+        kappa_perp = float(np.exp(lkk[-1]))
+        beta, g0, g1, _ = _angle_solve(angs, 0.0, False)
+        two_dr_dt = g0 + 2 * g1 if noise_on else g0
+        # sampling-interval correction: the angular noise of the interval moves the polarities, which
+        # changes their drift within the same interval (directly, by n . kappa M u, and through the
+        # displacements that follow the polarity); to first order the residual variance is
+        # 2 D_r [dt + beta dt^2 <n . kappa M u> - beta v0 (dt^2 - 2 <m>)]
+        nn_ = max(angs["n"], 1.0)
+        eff_dt = dt + beta * dt * dt * angs["nmu"] / nn_ - beta * v0_ * (dt * dt - 2 * angs["mm"] / nn_)
+        if not (eff_dt > 0.2 * dt):
+            eff_dt = dt
+        d_r = max(two_dr_dt, 0.0) / (2 * eff_dt)
+        sigma_th2 = max(-g1, 0.0) if noise_on else 0.0
+        pi = v0_ * beta / kappa
+        return {"kappa": kappa, "kappa_perp_factor": kappa_perp / kappa, "v0": v0_, "beta": beta,
+                "D_r": d_r, "Pi": pi, "D": d_r / kappa, "sigma_theta": math.sqrt(sigma_th2),
+                "two_dr_dt_raw": two_dr_dt}
+
+    est = derive(np.atleast_1d(lk), v0, angsum)
+    jk = [derive(np.atleast_1d(lkb), v0b, {k: angsum[k] - ang[k][b] for k in angsum})
+          for b, (lkb, v0b) in enumerate(jk_pos)]
+    nb = len(jk)
+    keys = ["kappa", "kappa_perp_factor", "v0", "beta", "D_r", "Pi", "D", "sigma_theta"]
+    se = {}
+    for k in keys:
+        vals = np.array([j[k] for j in jk], float)
+        se[k] = float(math.sqrt((nb - 1) / nb * np.sum((vals - vals.mean()) ** 2))) if nb >= 2 else math.inf
+    replicas = {k: np.array([j[k] for j in jk], float) for k in keys}
+    # floor the error of D_r by the Gaussian sampling error of a variance from n increments (a
+    # jackknife over few blocks is itself noisy)
+    n_inc = max(angsum["n"], 1.0)
+    floor_rel = math.sqrt((6.0 if noise_on else 2.0) / n_inc)
+    se["D_r"] = max(se["D_r"], est["D_r"] * floor_rel)
+    se["D"] = max(se["D"], est["D"] * floor_rel)
+
+    # identifiability
+    warnings = diag["warnings"]
+    reasons = {}
+    if not (sff > 0) or diag["rms_angle_increment_rad"] < 1e-12:
+        reasons["kappa"] = ("the polarities do not move (frozen state): the response of the displacements, hence "
+                            "the stiffness rate, is not identifiable")
+        reasons["v0"] = reasons["kappa"]
+    if not (angsum["xx"] > 0):
+        reasons["beta"] = ("the polarities do not turn towards the displacements above the noise (frozen state "
+                           "or too few frames): 1/l_a, hence Pi, is not identifiable")
+    if n_obs < 200:
+        warnings.append(f"only {n_obs} complete frames: the intervals rest on few data")
+    phys = {}
+    phys["v0"] = _positive_estimate(est["v0"], se["v0"], unit=un["velocity"], name="v0", reason_if_bad=reasons.get("v0"))
+    phys["kappa"] = _positive_estimate(est["kappa"], se["kappa"], unit=un["rate"], name="kappa",
+                                       reason_if_bad=reasons.get("kappa"))
+    if separate_stiffness:
+        phys["kappa_perp_factor"] = _positive_estimate(est["kappa_perp_factor"], se["kappa_perp_factor"],
+                                                       name="kappa_perp/kappa", reason_if_bad=reasons.get("kappa"))
+    beta_e = _positive_estimate(est["beta"], se["beta"], name="1/l_a", reason_if_bad=reasons.get("beta"))
+    if beta_e:
+        lo_b, hi_b = beta_e.interval
+        phys["l_a"] = Estimate(1.0 / est["beta"], (1.0 / hi_b, 1.0 / lo_b if lo_b > 0 else math.inf),
+                               se["beta"] / est["beta"] ** 2, True, "", un["length"])
+    else:
+        phys["l_a"] = Estimate(None, (0.0, math.inf), math.inf, False, beta_e.reason, un["length"])
+    d_r, se_dr = est["D_r"], se["D_r"]
+    if not (np.isfinite(se_dr) and se_dr > 0):
+        se_dr = max(abs(d_r), 1e-300)
+    phys["D_r"] = Estimate(d_r, (max(0.0, d_r - Z95 * se_dr), d_r + Z95 * se_dr), se_dr, True, "", un["rate"])
+    sp = math.sqrt(sigma2)
+    phys["sigma_pos"] = Estimate(sp, (0.0, sp), math.inf, True,
+                                 "upper bound: rms residual of the position fit (noise + model error)", un["length"])
+    phys["sigma_theta"] = Estimate(est["sigma_theta"], (max(0.0, est["sigma_theta"] - Z95 * se["sigma_theta"]),
+                                   est["sigma_theta"] + Z95 * se["sigma_theta"]), se["sigma_theta"], True,
+                                   "" if noise_on else "not detected (set to 0)", "rad")
+    pi_reason = reasons.get("beta") or reasons.get("kappa")
+    pi_e = _positive_estimate(est["Pi"], se["Pi"], name="Pi", reason_if_bad=pi_reason)
+    if phys["kappa"]:
+        d_val, se_d = est["D"], se["D"]
+        if not (np.isfinite(se_d) and se_d > 0):
+            se_d = max(d_val, 1e-300)
+        if d_val - Z95 * se_d <= 0:
+            d_e = Estimate(max(d_val, 0.0), (0.0, max(d_val, 0.0) + Z95 * se_d), se_d, True,
+                           "compatible with zero noise (upper bound given)")
+        else:
+            d_e = Estimate(d_val, (d_val - Z95 * se_d, d_val + Z95 * se_d), se_d, True, "")
+    elif d_r == 0.0 and diag["rms_angle_increment_rad"] < 1e-12:
+        d_e = Estimate(0.0, (0.0, 0.0), 0.0, True, "the polarities never move: no angular noise at all")
+    else:
+        d_e = Estimate(None, (0.0, math.inf), math.inf, False, phys["kappa"].reason)
+    diag["warnings"] = warnings
+    diag["raw"] = {k: float(v) for k, v in est.items()}
+    diag["reference_fitted"] = reference is None
+    seconds = _time.perf_counter() - t0
+    return DirectFit(pi_e, d_e, phys, diag, seconds, un, replicas)
+
+
+def fit_direct(table: pd.DataFrame, *, width: int, length: int, prestretch: float = 1.28, **options) -> DirectFit:
+    """Direct estimate from a tracks table (pixels and seconds, or model units).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Tracks table; ``attrs`` may hold ``reference_positions`` (exact reference) and ``units``.
+    width, length : int
+        W and L of the ladder.
+    prestretch : float
+        ``alpha`` of the ideal ladder whose dynamical matrix is fitted.
+    **options
+        Passed to :func:`estimate_direct` (``separate_stiffness``, ``noise_correction``, ``n_blocks``).
+
+    Returns
+    -------
+    DirectFit
+    """
+    arrays = tracks_to_arrays(table, width=width, length=length)
+    network = Ladder(width, length, prestretch)
+    ref = arrays.reference
+    result = estimate_direct(arrays.positions, arrays.theta, dt=arrays.dt, network=network, reference=ref,
+                             units="model" if arrays.units == "model" else "px", **options)
+    result.diagnostics["lattice_rotation_deg"] = math.degrees(arrays.rotation)
+    result.diagnostics["lattice_spacing"] = arrays.spacing
+    return result
