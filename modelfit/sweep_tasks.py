@@ -34,7 +34,7 @@ from hexbug_tracking.errors import ParameterError
 
 from .sweep import ModelSpec, register_model
 
-__all__ = ["ladder_task", "rail_task", "cg_mode_task", "resolve_ladder", "resolve_rail", "resolve_cg_mode",
+__all__ = ["ladder_task", "rail_task", "cg_mode_task", "track_task", "resolve_ladder", "resolve_rail", "resolve_cg_mode",
            "ladder_omega2", "spectrum_observables"]
 
 
@@ -271,6 +271,32 @@ def cg_mode_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
             every = output["timeseries_every"]
             curves["timeseries"] = {"t": t[::every], "u": u[::every], "m": m[::every]}
     return {"observables": obs, "curves": curves}
+
+
+# ----------------------------------------------------------------------------- video tracking
+def track_task(point: dict, *, seed: int, options: dict) -> dict:
+    """Track one video (:func:`hexbug_tracking.track.track_video`) and write its tracks table.
+
+    The worker reads ``point["video"]`` and writes ``point["output"]`` itself (atomically, via
+    :func:`hexbug_tracking.tracks.write_tracks`; finished chunks go to ``<output>.partial/`` so an
+    interrupted video resumes), so both paths must be visible to the workers. Returns the tracking
+    summary (frames, nodes found per frame, gaps, frames per second) as observables. ``seed`` is unused.
+    """
+    from pathlib import Path
+    import shutil
+
+    from hexbug_tracking.track import track_video
+    from hexbug_tracking.tracks import write_tracks
+
+    output = Path(point["output"])
+    partial = output.with_name(output.name + ".partial")
+    table = track_video(point["video"], width=int(point["width"]), length=int(point["length"]), progress=False,
+                        resume_dir=partial, **options)
+    write_tracks(table, output)
+    shutil.rmtree(partial, ignore_errors=True)
+    summary = {k: v for k, v in table.attrs.get("summary", {}).items() if isinstance(v, (int, float, str, bool))}
+    return {"observables": {**summary, "lattice_angle_deg": float(table.attrs.get("lattice_angle_deg", np.nan))},
+            "curves": {}}
 
 
 register_model(ModelSpec("ladder", ladder_task, structure={"width": 2, "length": 12, "prestretch": 1.28},

@@ -367,3 +367,39 @@ def test_bundled_sweep_files_are_valid():
         sweep = sw.load_sweep(path)
         assert sweep.n_tasks >= 1
         assert tomllib.loads(path.read_text())["sweep"]["seed"] == sweep.seed
+
+
+# ----------------------------------------------------------------------------- batches of videos
+def test_track_batch_equals_direct_tracking_and_reports_a_bad_video(tmp_path, capsys):
+    from _scenes import ladder_video, write_folder
+
+    from hexbug_tracking.track import track_video
+    from hexbug_tracking.tracks import read_tracks
+
+    videos = []
+    for seed in (1, 2):
+        frames, _, _, _ = ladder_video(width=2, length=4, resolution=(640, 360), n_frames=3, seed=seed)
+        videos.append(write_folder(frames, tmp_path / f"video{seed}"))
+    missing = tmp_path / "video3.mp4"
+    args = ["track-batch", *map(str, videos + [missing]), "--width", "2", "--length", "4",
+            "-o", str(tmp_path / "out"), "--serial", "--no-progress"]
+    assert hexbug(args) == 1  # one video failed
+    assert "3 videos: 0 already tracked, 2 tracked now, 1 failed" in capsys.readouterr().out
+    table, _ = sw.read_results(tmp_path / "out")
+    assert list(table["status"]) == ["ok", "ok", "failed"]
+    assert table["error"].iloc[2].startswith("VideoError") and table["frames"].iloc[0] == 3
+    for video in videos:
+        direct = track_video(video, width=2, length=4, progress=False)
+        batch = read_tracks(tmp_path / "out" / "tracks" / f"{video.name}.parquet")
+        cols = ["frame", "node", "x", "y", "theta"]
+        pd.testing.assert_frame_equal(batch[cols].reset_index(drop=True), direct[cols].reset_index(drop=True),
+                                      check_exact=True)
+    # a rerun skips the tracked videos and retries only the failed one
+    assert hexbug(args) == 1
+    assert "3 videos: 2 already tracked, 0 tracked now, 1 failed" in capsys.readouterr().out
+
+
+def test_track_batch_rejects_two_videos_with_one_name(tmp_path):
+    with pytest.raises(ParameterError, match=r"two videos share the name 'clip'"):
+        sw.track_batch([tmp_path / "a" / "clip.mp4", tmp_path / "b" / "clip.mp4"], tmp_path / "out", width=2,
+                       length=4, serial=True)

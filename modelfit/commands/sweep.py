@@ -1,4 +1,5 @@
-"""``hexbug sweep`` (run a sweep file on Dask) and ``hexbug report`` (reproduce the paper's figures)."""
+"""``hexbug sweep`` (run a sweep file on Dask), ``hexbug report`` (reproduce the paper's figures) and
+``hexbug track-batch`` (track many videos through the same engine)."""
 
 from __future__ import annotations
 
@@ -38,6 +39,42 @@ def register(subparsers) -> None:
     r.add_argument("--only", nargs="+", default=None, metavar="FIG", help="only these figures (fig2 fig3 fig4_5 fig6)")
     _cluster_options(r)
     r.set_defaults(func=report_main)
+    _register_track_batch(subparsers)
+
+
+def _register_track_batch(subparsers) -> None:
+    t = subparsers.add_parser(
+        "track-batch", help="track many videos through the sweep engine (one Dask task per video)",
+        description="Track every VIDEO (file or image folder) of a W x L ladder as one Dask task: the worker "
+                    "writes OUTDIR/tracks/<name>.parquet; OUTDIR/results.parquet has one row per video with its "
+                    "status, error and tracking summary. A rerun skips the videos already tracked; a failing video "
+                    "is retried, then reported, and the others go on. On a cluster the videos and OUTDIR must be "
+                    "on a filesystem the workers see.")
+    t.add_argument("videos", type=Path, nargs="+", metavar="VIDEO", help="video files or folders of images")
+    t.add_argument("--width", type=int, required=True, help="number of rows W of the ladder")
+    t.add_argument("--length", type=int, required=True, help="number of free columns L")
+    t.add_argument("-o", "--output", type=Path, required=True, metavar="OUTDIR", help="output folder")
+    t.add_argument("--ring-radius", type=float, default=None, metavar="PX", help="outer ring radius in pixels")
+    t.add_argument("--contrast", choices=("auto", "dark", "light"), default="auto", help="ring contrast")
+    t.add_argument("--fps", type=float, default=None, help="frame rate, overriding the files'")
+    _cluster_options(t)
+    t.set_defaults(func=track_batch_main)
+
+
+def track_batch_main(args) -> int:
+    from ..sweep import track_batch
+
+    _check_cluster_args(args)
+    options = {"ring_radius_px": args.ring_radius, "contrast": args.contrast, "fps": args.fps}
+    result = track_batch(args.videos, args.output, width=args.width, length=args.length, scheduler=args.scheduler,
+                         workers=args.workers, serial=args.serial, progress=False if args.no_progress else None,
+                         **options)
+    print(f"{result.n_tasks} videos: {result.n_skipped} already tracked, {result.n_run - result.n_failed} tracked now, "
+          f"{result.n_failed} failed")
+    for _, row in result.table[result.table["status"] != "ok"].iterrows():
+        print(f"  failed {row['video']}: {row['error']}")
+    print(f"wrote {result.outdir / 'results.parquet'} and {result.outdir / 'tracks'}/")
+    return 1 if result.n_failed else 0
 
 
 def _cluster_options(p) -> None:
