@@ -174,7 +174,7 @@ def replica_statistics(tables, *, width: int, length: int, prestretch: float, fi
     """Direct estimates and observables of each replica (the very code applied to the data)."""
     from hexbug_tracking.observables import analyze_tracks
 
-    pis, ds, obs, mperp = [], [], [], []
+    pis, ds, obs, mperp, mode_ms = [], [], [], [], []
     for table in tables:
         fit = fit_direct(table, width=width, length=length, prestretch=prestretch, **fit_options)
         pis.append(fit.Pi.value if fit.Pi else np.nan)
@@ -182,7 +182,8 @@ def replica_statistics(tables, *, width: int, length: int, prestretch: float, fi
         an = analyze_tracks(table, width=width, length=length, prestretch=prestretch)
         obs.append(_observable_vector(an))
         mperp.append(np.asarray(an.M_perp))
-    return np.array(pis, float), np.array(ds, float), obs, mperp
+        mode_ms.append(an.mode_table.sort_values("index")["polarity_ms"].to_numpy())
+    return np.array(pis, float), np.array(ds, float), obs, mperp, mode_ms
 
 
 def _ks(a, b) -> float:
@@ -289,7 +290,7 @@ def indirect_fit(table: pd.DataFrame, *, width: int, length: int, prestretch: fl
     tables, sim_info = simulate_like(arrays, direct, pi=pi0, noise=d0, n_replicas=budget, seed=seed,
                                      network=network, engine=engine,
                                      exact_reference=arrays.reference is not None)
-    pis, ds, rep_obs, rep_mperp = replica_statistics(tables, width=width, length=length, prestretch=prestretch,
+    pis, ds, rep_obs, rep_mperp, rep_modes = replica_statistics(tables, width=width, length=length, prestretch=prestretch,
                                                      fit_options=fit_options)
     ok = np.isfinite(pis) & np.isfinite(ds) & (pis > 0) & (ds > 0)
     n_ok = int(ok.sum())
@@ -316,5 +317,5 @@ def indirect_fit(table: pd.DataFrame, *, width: int, length: int, prestretch: fl
                              centre * sd_tot, True, "")
     res = IndirectFit(out["Pi"], out["D"], direct, bias, obs_table, gof, budget, _time.perf_counter() - t0,
                       sim_info, {"Pi": pis, "D": ds, "observables": rep_obs, "M_perp": rep_mperp,
-                                 "data_M_perp": np.asarray(an.M_perp), "psd": None})
+                                 "mode_ms": rep_modes, "data_analysis": an})
     return res

@@ -1,0 +1,48 @@
+"""``hexbug compare``: experiment against the fitted model, side by side (figures + FIT.json)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "compare", help="figures of a recording against the fitted model (spectra, modes, histogram, Pi curve)",
+        description="Fit the model to a tracks table (as 'hexbug fit') and write, into OUTDIR, FIT.json and the "
+                    "figures of experiment against model: the M_perp spectrum of the data over the model's "
+                    "spread over replicas, the polarity mode spectra, the M_perp histograms, and the data "
+                    "point on the model's sqrt(<M_perp^2>)-vs-Pi curve with Pi_c = 2(omega_1^2 + D).")
+    p.add_argument("tracks", type=Path, help="tracks table (.parquet or .csv)")
+    p.add_argument("--width", type=int, default=None, help="number of rows W (default: from the file)")
+    p.add_argument("--length", type=int, default=None, help="number of free columns L (default: from the file)")
+    p.add_argument("--prestretch", type=float, default=1.28, help="alpha of the ideal ladder (default 1.28)")
+    p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
+    p.add_argument("--budget", type=int, default=16, help="simulated replicas (default 16, at least 3)")
+    p.add_argument("--curve-points", type=int, default=7, help="Pi values of the model curve (default 7)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the replicas (default 0)")
+    p.add_argument("--separate-stiffness", action="store_true", help="separate longitudinal/transverse stiffness")
+    p.add_argument("--noise-correction", choices=("auto", "on", "off"), default="auto",
+                   help="localization-noise correction (default auto)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> None:
+    from hexbug_tracking.errors import ParameterError
+
+    from ..compare import compare_figures
+    from ..fit import format_fit, write_fit_json
+    from .fit import run_fit
+
+    if args.budget < 3:
+        raise ParameterError(f"hexbug compare needs --budget >= 3 replicas, got {args.budget}")
+    if args.curve_points < 2:
+        raise ParameterError(f"--curve-points must be >= 2, got {args.curve_points}")
+    _, result = run_fit(args)
+    args.output.mkdir(parents=True, exist_ok=True)
+    write_fit_json(result, args.output / "FIT.json")
+    print(format_fit(result))
+    paths = compare_figures(result, args.output, curve_points=args.curve_points, seed=args.seed + 1)
+    if "skipped" in paths:
+        print(f"figures skipped: {paths['skipped']}")
+    else:
+        print(f"wrote {args.output / 'FIT.json'} and " + ", ".join(Path(p).name for p in paths.values()))
