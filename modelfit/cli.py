@@ -19,6 +19,8 @@ COMMAND_MODULES = (
     "modelfit.commands.scene",
     "modelfit.commands.sweep",
     "modelfit.commands.demo",
+    "modelfit.commands.fit",
+    "modelfit.commands.compare",
 )
 
 
