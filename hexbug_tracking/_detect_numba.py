@@ -25,6 +25,7 @@ _OSIG = _d._OUTLIER_SIGMAS
 _OFLOOR = _d._OUTLIER_FLOOR_PX
 _MINPTS = _d._MIN_POINT_FRACTION
 _BODY_THRESHOLD = _d._BODY_THRESHOLD
+_RECAST = _d._RECAST_PX
 _N_OUT = 15  # ok x y r_in r_out contrast n_points rms phi bx by mx my marker_weight elong
 
 
@@ -387,7 +388,7 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
             if not math.isfinite(shift) or shift > margin:
                 failed = True
                 break
-            if shift < 0.01 and it > 0:
+            if shift < _RECAST:
                 break
         if failed:
             continue

@@ -51,6 +51,8 @@ _OUTLIER_SIGMAS = 3.5
 _OUTLIER_FLOOR_PX = 0.03
 #: A ring is measured only if this fraction of its 2 * n_angles edge points survive.
 _MIN_POINT_FRACTION = 0.3
+#: Rays are cast again from the new centre only if the fit moved it by more than this (pixels).
+_RECAST_PX = 0.1
 #: Body pixels: contrast above this fraction of the largest contrast inside the ring.
 _BODY_THRESHOLD = 0.2
 _NAMED_COLORS = {"red": (0, 0, 255), "green": (0, 255, 0), "blue": (255, 0, 0), "yellow": (0, 255, 255),
@@ -137,9 +139,9 @@ class RingModel:
     def margin(self) -> float:
         """How far beyond the wall each ray reaches (pixels), which bounds the motion per frame.
 
-        ``max(4, 1.5 * wall, search_px)``.
+        ``max(5, 1.25 * wall, search_px)``.
         """
-        return max(4.0, 1.5 * self.wall, self.search_px)
+        return max(5.0, 1.25 * self.wall, self.search_px)
 
     @property
     def contrast_name(self) -> str:
@@ -550,7 +552,7 @@ def _refine_one(gray, cx, cy, model, n_angles, iterations):
         cx, cy = ncx, ncy
         if shift > model.margin or not np.isfinite(shift):
             return out
-        if shift < 0.01 and it > 0:
+        if shift < _RECAST_PX:
             break
     if keep.sum() < _MIN_POINT_FRACTION * 2 * n_angles:
         return out
@@ -643,7 +645,8 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
     n_angles : int
         Rays per ring.
     iterations : int
-        Passes of (cast rays, fit) per ring; a pass re-casts the rays from the last centre.
+        Most passes of (cast rays, fit) per ring; a pass re-casts the rays from the last centre, and
+        is skipped once the centre moved by less than 0.1 px.
     polarity : bool
         Also measure the Hexbug body axis and marker.
     engine : {"auto", "numpy", "numba"}
