@@ -588,6 +588,9 @@ def _angle_block_stats(x, v, y, ok, blocks, n_blocks, nmu, mm):
                       ("nmu", nmu), ("mm", mm)):
         out[name] = np.bincount(b, weights=val.sum(axis=1), minlength=n_blocks)
     b1 = blocks[:-2]
+    # instrument: the regressor of the previous frame (its angle noise is independent of this increment's)
+    out["zy"] = np.bincount(blocks[1:-1], weights=(x[:-1] * y[1:] * ok1).sum(axis=1), minlength=n_blocks)
+    out["zx"] = np.bincount(blocks[1:-1], weights=(x[:-1] * x[1:] * ok1).sum(axis=1), minlength=n_blocks)
     for name, val in (("n1", ok1.astype(float)), ("xx1", x[:-1] * x[1:] * ok1),
                       ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
         out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
@@ -597,13 +600,13 @@ def _angle_block_stats(x, v, y, ok, blocks, n_blocks, nmu, mm):
 def _angle_solve(s, sigma2, noise_on):
     """beta, residual variance g0 and lag-1 autocovariance g1 from summed stats."""
     n, n1 = s["n"], max(s["n1"], 1.0)
-    sxx_c = s["xx"] - (sigma2 * s["v"] if noise_on else 0.0)
-    if s["xx"] <= 0 or sxx_c <= 0.05 * s["xx"]:
-        beta = 0.0 if s["xx"] <= 0 else s["xy"] / s["xx"]
-        attenuation_ok = False
+    attenuation_ok = s["xx"] > 0
+    if noise_on and s["zx"] > 0:
+        # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
+        # instrumental variable = the previous frame's regressor
+        beta = s["zy"] / s["zx"]
     else:
-        beta = s["xy"] / sxx_c
-        attenuation_ok = True
+        beta = s["xy"] / s["xx"] if s["xx"] > 0 else 0.0
     g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
     g1 = (s["yy1"] - beta * s["xy1"] + beta ** 2 * s["xx1"]) / n1
     return beta, g0, g1, attenuation_ok
@@ -801,7 +804,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     def derive(lkk, v0_, angs):
         kappa = float(np.exp(lkk[0]))
         kappa_perp = float(np.exp(lkk[-1]))
-        beta, g0, g1, _ = _angle_solve(angs, 0.0, False)
+        beta, g0, g1, _ = _angle_solve(angs, 0.0, noise_on)
         two_dr_dt = g0 + 2 * g1 if noise_on else g0
         # sampling-interval correction: the angular noise of the interval moves the polarities, which
         # changes their drift within the same interval (directly, by n . kappa M u, and through the

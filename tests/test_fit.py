@@ -1,0 +1,160 @@
+"""Accuracy of the direct fit of Pi and D on synthetic recordings with known parameters.
+
+Tolerances: each estimate must lie within 4 of its own standard errors of the truth (the
+delete-a-block jackknife; 4 sigma keeps a correct estimator from failing by chance, < 1e-4), and the
+standard errors must be small enough to make that a real statement (given per case). The spread of D
+is checked against the floor sqrt(2/n) of a variance estimated from n Gaussian increments.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from hexbug_tracking.lattice import normal_modes
+from modelfit.fit_direct import _grams_numba, _grams_numpy, estimate_direct, fit_direct
+
+from _fitdata import W, L, PX_PER_LA, add_localization_noise, euler_reference, network, simulated_tracks
+
+OMEGA1_SQ = 0.012713
+
+#: (Pi, D, largest allowed relative standard error of Pi): below and above Pi_c = 2 (omega_1^2 + D).
+CASES = [
+    pytest.param(0.02, 1e-3, 0.25, id="below_Pic_low_noise"),      # Pi_c = 0.027: Pi weakly determined
+    pytest.param(0.053, 1e-3, 0.04, id="above_Pic_low_noise"),     # Pi_c = 0.027
+    pytest.param(0.053, 6e-3, 0.08, id="above_Pic_paper_fig2"),    # Pi_c = 0.037
+    pytest.param(0.15, 0.1, 0.08, id="below_Pic_high_noise"),      # Pi_c = 0.225
+    pytest.param(0.3, 0.1, 0.04, id="above_Pic_high_noise"),       # Pi_c = 0.225
+]
+
+
+def _check(est, truth, max_rel_se, name):
+    assert est, f"{name} flagged: {est.reason}"
+    err = est.value - truth
+    assert est.se <= max_rel_se * truth, f"{name}: relative se {est.se / truth:.3f} > {max_rel_se}"
+    assert abs(err) <= 4 * est.se, f"{name} = {est.value:.5g}, truth {truth:.5g}, se {est.se:.2g}"
+    lo, hi = est.interval
+    assert lo <= est.value <= hi and math.isfinite(hi)
+
+
+@pytest.mark.parametrize("pi, noise, max_rel_se", CASES)
+def test_direct_fit_recovers_pi_and_d(pi, noise, max_rel_se):
+    table = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=101)
+    fit = fit_direct(table, width=W, length=L)
+    _check(fit.Pi, pi, max_rel_se, "Pi")
+    _check(fit.D, noise, 0.006, "D")          # D from 2.4e5 increments: floor sqrt(2/n) = 0.29 %
+    kappa = fit.physical["kappa"]
+    assert abs(kappa.value - 1.0) <= max(4 * kappa.se, 1e-3)    # model units: kappa = 1
+    assert abs(fit.physical["l_a"].value - 1.0) <= 4 * fit.physical["l_a"].se
+    assert fit.diagnostics["noise_correction"] is False          # exact tracks: no noise detected
+
+
+def test_direct_fit_in_pixels_and_seconds_gives_the_same_dimensionless_numbers():
+    """A camera scale and a time unit change v0, kappa, l_a, D_r but not Pi, D."""
+    table = simulated_tracks(0.3, 0.1, frames=4000, save_every=20, seed=3)
+    ref = fit_direct(table, width=W, length=L)
+    scaled = table.copy()
+    scaled.attrs = {k: v for k, v in table.attrs.items() if k != "reference_positions"}
+    scaled.attrs["units"] = "px"
+    scaled.attrs["fps"] = table.attrs["fps"] * 4.0                  # 4 model time units per second
+    scaled["x"] = scaled["x"] * 7.0 + 30.0
+    scaled["y"] = scaled["y"] * 7.0 + 50.0
+    scaled["time"] = scaled["time"] / 4.0
+    fit = fit_direct(scaled, width=W, length=L)
+    assert fit.physical["kappa"].value == pytest.approx(4.0 * ref.physical["kappa"].value, rel=3e-3)
+    assert fit.physical["l_a"].value == pytest.approx(7.0 * ref.physical["l_a"].value, rel=0.05)
+    assert fit.physical["v0"].unit == "px/s" and fit.physical["D_r"].unit == "1/s"
+    assert fit.Pi.value == pytest.approx(ref.Pi.value, rel=0.05)    # reference fitted instead of given
+    assert fit.D.value == pytest.approx(ref.D.value, rel=2e-3)
+
+
+def test_direct_fit_matches_a_plain_dense_euler_reference():
+    """The estimator on data from an independent dense-matrix Euler loop (not modelfit.simulate)."""
+    u, theta, frame_dt = euler_reference(0.3, 0.1, frames=1500, save_every=10, seed=7)
+    net = network()
+    fit = estimate_direct(net.positions[None] + u, theta, dt=frame_dt, network=net, reference=net.positions,
+                          units="model")
+    _check(fit.Pi, 0.3, 0.08, "Pi")
+    _check(fit.D, 0.1, 0.02, "D")
+
+
+@pytest.mark.parametrize("sigma_px", [0.2, 0.5])
+def test_localization_noise_is_corrected(sigma_px):
+    """0.2 and 0.5 px on positions (10 px per l_a) and the matching angle noise: the corrected
+    estimates stay within 4 se; the uncorrected D is biased by 2 sigma_theta^2 / (2 dt) (shown)."""
+    pi, noise = 0.053, 1e-3
+    clean = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=202, px_per_la=PX_PER_LA)
+    table = add_localization_noise(clean, sigma_px, seed=5)
+    fit = fit_direct(table, width=W, length=L)
+    raw = fit_direct(table, width=W, length=L, noise_correction="off")
+    assert fit.diagnostics["noise_correction"] is True
+    _check(fit.Pi, pi, 0.05, "Pi")
+    _check(fit.D, noise, 0.02, "D")
+    sigma_theta = math.sqrt(2) * sigma_px / 60.0
+    expected_bias = 2 * sigma_theta ** 2 / (2 * noise * 0.2)          # relative, dt = 0.2
+    raw_bias = raw.D.value / noise - 1
+    print(f"sigma = {sigma_px} px: D corrected {fit.D.value / noise - 1:+.4f}, uncorrected {raw_bias:+.4f} "
+          f"(predicted {expected_bias:+.4f}); Pi corrected {fit.Pi.value / pi - 1:+.4f}")
+    assert raw_bias == pytest.approx(expected_bias, rel=0.15, abs=4 * fit.D.se / noise)
+    assert abs(raw_bias) > 4 * fit.D.se / noise                       # the correction matters
+    assert fit.physical["sigma_theta"].value == pytest.approx(sigma_theta, rel=0.1)
+    assert fit.physical["sigma_pos"].value == pytest.approx(sigma_px, rel=0.05)
+
+
+def _spread_ratio(n_rep, frames, seed):
+    tables = simulated_tracks(0.3, 0.1, frames=frames, save_every=20, seed=seed, replicas=n_rep)
+    d = np.array([fit_direct(t, width=W, length=L).D.value for t in tables])
+    n_inc = (frames - 1) * W * L
+    return np.std(d / 0.1, ddof=1) / math.sqrt(2.0 / n_inc)
+
+
+def test_spread_of_d_is_close_to_the_variance_floor():
+    """Exact positions: sd of D over 40 replicas <= 1.3 sqrt(2/n) (n angular increments). With 40
+    replicas a true ratio of 1 exceeds 1.3 with probability 0.5 %."""
+    ratio = _spread_ratio(40, 1000, seed=303)
+    print(f"sd(D)/floor = {ratio:.3f}")
+    assert ratio <= 1.3
+
+
+@pytest.mark.slow
+def test_spread_of_d_is_close_to_the_variance_floor_long():
+    ratio = _spread_ratio(40, 10_000, seed=304)
+    print(f"sd(D)/floor = {ratio:.3f}")
+    assert ratio <= 1.3
+
+
+def test_gram_kernels_agree():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(300, 6))
+    p = rng.normal(size=(300, 6))
+    obs = (rng.random(300) > 0.1).astype(float)
+    a = np.exp(-rng.uniform(0.01, 3, 6))
+    w0, w1 = rng.uniform(0.1, 1, 6), rng.uniform(0.1, 1, 6)
+    starts = np.array([0, 70, 150, 220])
+    g1 = _grams_numpy(q, p, obs, a, w0, w1, starts)
+    g2 = _grams_numba(q, p, obs, a, w0, w1, starts)
+    np.testing.assert_allclose(g2, g1, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("pi, noise, max_rel_se", CASES)
+def test_accuracy_and_coverage_over_seeds(pi, noise, max_rel_se):
+    """The issue's targets over 40 seeds (1e4 frames, 24 nodes): median relative error <= 3 % (Pi)
+    and <= 5 % (D) where the data determine Pi to 2 % (median se); where they cannot (below Pi_c at
+    low noise) the median error must stay within its own median se. Nominal 95 % jackknife intervals
+    cover the truth in 90-98 % of seeds (+- 2 binomial sd for 40 seeds: 85-100 %)."""
+    tables = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=909, replicas=40)
+    fits = [fit_direct(t, width=W, length=L) for t in tables]
+    pe = np.array([abs(f.Pi.value / pi - 1) if f.Pi else np.inf for f in fits])
+    de = np.array([abs(f.D.value / noise - 1) for f in fits])
+    pse = np.median([f.Pi.se / pi for f in fits])
+    cov_pi = np.mean([f.Pi.interval[0] <= pi <= f.Pi.interval[1] for f in fits])
+    cov_d = np.mean([f.D.interval[0] <= noise <= f.D.interval[1] for f in fits])
+    print(f"Pi {pi} D {noise}: median err Pi {np.median(pe):.4f} (median se {pse:.4f}), D {np.median(de):.4f}; "
+          f"coverage Pi {cov_pi:.2f} D {cov_d:.2f}")
+    assert np.median(de) <= 0.05
+    if pse <= 0.02:
+        assert np.median(pe) <= 0.03
+    else:
+        assert np.median(pe) <= pse
+    assert 0.85 <= cov_pi <= 1.0 and 0.85 <= cov_d <= 1.0
