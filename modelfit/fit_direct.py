@@ -360,6 +360,18 @@ def _grams_numba(q, p, obs, a, w0, w1, starts):
     return g
 
 
+def _scaled_pinv(zz: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of a stack of small Gram matrices, column-scaled; vanishing columns (a transient
+    that has decayed to nothing) drop out instead of overflowing."""
+    d = np.sqrt(np.maximum(np.einsum("kii->ki", zz), 0.0))
+    alive = d > 1e-90  # the transient column of a fast mode decays to nothing
+    ds = np.where(alive, d, 1.0)
+    both = alive[:, :, None] & alive[:, None, :]
+    zs = np.where(both, zz / ds[:, :, None] / ds[:, None, :], 0.0)
+    inv = np.linalg.pinv(zs, rcond=1e-12)
+    return np.where(both, inv / ds[:, :, None] / ds[:, None, :], 0.0)
+
+
 class _OutputError:
     """Output-error fit of the position equation in the mode basis.
 
@@ -416,8 +428,7 @@ class _OutputError:
     def profile(self, g):
         """Per-mode profiled sums (S_qq, S_qF, S_FF) from Grams (K, 4, 4) after removing the nuisances."""
         nz = [3] if self.ref_known else [2, 3]
-        zz = g[:, nz][:, :, nz]
-        zinv = np.linalg.pinv(zz)
+        zinv = _scaled_pinv(g[:, nz][:, :, nz])
         zq = g[:, nz, 0]
         zf = g[:, nz, 1]
         sqq = g[:, 0, 0] - np.einsum("kz,kzy,ky->k", zq, zinv, zq)
@@ -442,9 +453,8 @@ class _OutputError:
         """r_k and s_k at the full-data optimum."""
         g = self.block_grams(self.kappas(log_kappa) * self.omega2).sum(0)
         nz = [3] if self.ref_known else [2, 3]
-        zz = g[:, nz][:, :, nz]
         rhs = g[:, nz, 0] - v0 * g[:, nz, 1]
-        coef = np.einsum("kzy,ky->kz", np.linalg.pinv(zz), rhs)
+        coef = np.einsum("kzy,ky->kz", _scaled_pinv(g[:, nz][:, :, nz]), rhs)
         if self.ref_known:
             return np.zeros(len(self.omega2)), coef[:, 0]
         return coef[:, 0], coef[:, 1]
@@ -512,6 +522,7 @@ def _minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
     def one_d(f, a, b, n):
         grid = np.linspace(a, b, n)
         vals = np.array([f(x) for x in grid])
+        vals = np.where(np.isfinite(vals), vals, np.inf)
         i = int(np.argmin(vals))
         res = optimize.minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]), method="bounded",
                                        options={"xatol": 1e-6})
@@ -880,7 +891,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         d_val, se_d = est["D"], se["D"]
         if not (np.isfinite(se_d) and se_d > 0):
             se_d = max(d_val, 1e-300)
-        if d_val - Z95 * se_d <= 0:
+        if d_val - Z95 * se_d <= 0 or est["two_dr_dt_raw"] < 1e-24:   # below rounding of the angles
             d_e = Estimate(max(d_val, 0.0), (0.0, max(d_val, 0.0) + Z95 * se_d), se_d, True,
                            "compatible with zero noise (upper bound given)")
         else:
