@@ -11,7 +11,10 @@ Run ``python benchmarks/bench_simulate.py [--quick] [--outdir DIR]`` (default
   and dt from 1e-3 to 5e-2, the strong error of the deterministic (D = 0) trajectory at T = 200
   against a Heun dt = 2.5e-4 reference, and the weak errors of <M_perp^2> and of the spectral peak
   frequency of M_perp at D = 1e-3 against a Heun dt = 1e-3 reference (with the sampling error of
-  each estimate from the spread over replicas), each with its wall-clock cost.
+  each estimate from the spread over replicas), each with its cost.
+
+Costs are CPU seconds of this process (``time.process_time``), not wall time: the machine may be
+shared, and a single-threaded kernel costs its own CPU time.
 
 Parameters: Pi / omega_1^2 = 4.17 (the paper's Fig. 2), model units.
 """
@@ -37,9 +40,14 @@ PI = 4.17 * W1
 
 
 def _timed(fn):
-    t0 = time.perf_counter()
+    """Run fn; return its result and the CPU time of this process (s).
+
+    CPU time rather than wall time: the benchmark machine is shared, and the process time of a
+    single-threaded kernel is what it costs, whatever else runs beside it.
+    """
+    t0 = time.process_time()
     out = fn()
-    return out, time.perf_counter() - t0
+    return out, time.process_time() - t0
 
 
 def speed(quick: bool = False) -> pd.DataFrame:
@@ -143,7 +151,7 @@ def _plot_speed(table, path):
     ax.bar(x + 0.2, sub.numpy_ns_per_node_step, 0.4, label="numpy (dense M @ u)")
     ax.set_yscale("log")
     ax.set_xticks(x, [f"{c}\nN={n}" for c, n in zip(sub.case, sub.N)], fontsize=8)
-    ax.set_ylabel("ns per node-step (Euler)")
+    ax.set_ylabel("CPU ns per node-step (Euler, D = 1e-3)")
     ax.axhline(10, color="k", ls=":", lw=1, label="target 10 ns")
     for xi, s in zip(x, sub.speedup):
         ax.text(xi, sub.numba_ns_per_node_step.max() * 1.5, f"x{s:.0f}", ha="center", fontsize=8)
@@ -173,7 +181,7 @@ def _plot_accuracy(table, path):
     s = table[(table.quantity == "strong_u_D0") & (table.integrator == "heun")]
     axes[0].loglog(dts, s.error.iloc[0] * (dts / dts[0]) ** 2, "k--", lw=1, label="slope 2")
     axes[0].set(xlabel="dt (gamma/k)", ylabel="max |u - u_ref| at T=200 (l_a)", title="strong error, D = 0")
-    axes[1].set(xlabel="wall time (s) for T = 200", ylabel="max |u - u_ref| (l_a)", title="error vs cost, D = 0")
+    axes[1].set(xlabel="CPU time (s) for T = 200", ylabel="max |u - u_ref| (l_a)", title="error vs cost, D = 0")
     axes[2].set_xscale("log")
     axes[2].set(xlabel="dt (gamma/k)", ylabel="|relative error| (bars: sampling error)",
                 title="weak error, D = 1e-3")
