@@ -282,6 +282,12 @@ def _complete_positions(pos: np.ndarray, theta: np.ndarray, network: SpringNetwo
             info["interpolated_samples"] += b - a
     theta = np.mod(theta + np.pi, 2 * np.pi) - np.pi
     seen_frac = np.isfinite(theta).mean(axis=0)
+    never = np.flatnonzero(seen_frac == 0)
+    if len(never) > max(2, n // 8):
+        from hexbug_tracking.errors import LatticeError
+
+        raise LatticeError(f"{len(never)} of the {n} nodes are never seen: the recording does not match a "
+                           f"{network.shape[0]} x {network.shape[1]} ladder; check --width/--length")
     lost = np.flatnonzero(seen_frac < 0.5)
     if 0 < len(lost) < n // 2:
         # quasi-static reconstruction: u_lost = -M_ll^-1 M_lo u_obs (no active force on the lost node)
@@ -745,7 +751,12 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     if "_rebuild" in info:
         lost, lost_dof, keep_dof, gain = info["_rebuild"]
         ref_flat = None if reference is None else np.asarray(reference, float).ravel()
-        base = ref_flat if ref_flat is not None else np.nanmedian(u_full, axis=0)
+        if ref_flat is not None:
+            base = ref_flat
+        else:
+            base = np.zeros(2 * n)
+            seen_cols = np.any(np.isfinite(u_full), axis=0)
+            base[seen_cols] = np.nanmedian(u_full[:, seen_cols], axis=0)
         # nodes never seen: their reference from the lattice fit of the others is not needed (the
         # intercepts absorb it); use the displacement of the observed ones
         uu = u_full - np.where(np.isfinite(base), base, 0.0)

@@ -227,15 +227,24 @@ def _goodness_of_fit(data_obs: dict, rep_obs: list, data_mperp, rep_mperp) -> tu
         m_, s_ = rest.mean(0), rest.std(0, ddof=1)
         zz = np.where(s_ > floor, (x[i] - m_) / np.where(s_ > floor, s_, 1.0), 0.0)
         rep_stats.append(float(np.sum(zz ** 2)))
-    p = (1 + np.sum(np.array(rep_stats) >= stat)) / (r + 1)
+    p_mc = (1 + np.sum(np.array(rep_stats) >= stat)) / (r + 1)
+    # the Monte-Carlo p-value cannot go below 1/(R+1); the verdict uses the largest |z| against a
+    # Student t with R-1 degrees of freedom (the sd is estimated from R replicas; the data point is a
+    # new draw: factor sqrt(1 + 1/R)), Bonferroni over the observables
+    from scipy import stats as _stats
+
+    informative = [j for j in range(len(names)) if sd[j] > floor[j]]
+    zmax = max((abs(z[j]) for j in informative), default=0.0)
+    p = float(min(1.0, len(informative) * 2 * _stats.t.sf(zmax / math.sqrt(1 + 1.0 / r), r - 1))) if informative else 1.0
     worst = sorted(table, key=lambda k: -abs(table[k]["z"]))[:3]
     ok = p >= GOF_P_THRESHOLD
     verdict = ("the model describes the data: its observables lie within the spread of the model's replicas "
-               f"(Monte-Carlo p = {p:.2f})" if ok else
-               f"THE MODEL DOES NOT DESCRIBE THE DATA (Monte-Carlo p = {p:.3f} < {GOF_P_THRESHOLD}); worst: "
+               f"(p = {p:.2f}, largest |z| = {zmax:.1f})" if ok else
+               f"THE MODEL DOES NOT DESCRIBE THE DATA (p = {p:.2g} < {GOF_P_THRESHOLD}); worst: "
                + ", ".join(f"{k} (z = {table[k]['z']:+.1f})" for k in worst))
-    return table, {"p_value": float(p), "statistic": stat, "model_describes_data": bool(ok), "verdict": verdict,
-                   "replica_statistics": rep_stats, "minimum_resolvable_p": 1.0 / (r + 1)}
+    return table, {"p_value": p, "test": "largest |z| over the observables, Student t (R-1 dof), Bonferroni",
+                   "statistic_max_abs_z": float(zmax), "sum_z2": stat, "p_value_monte_carlo": float(p_mc),
+                   "model_describes_data": bool(ok), "verdict": verdict, "replica_statistics": rep_stats}
 
 
 def indirect_fit(table: pd.DataFrame, *, width: int, length: int, prestretch: float = 1.28, budget: int = 16,

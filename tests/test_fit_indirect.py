@@ -1,0 +1,47 @@
+"""Step 2 of the fit: replicas through the simulator, bootstrap intervals, goodness of fit."""
+
+import json
+
+import numpy as np
+import pytest
+
+from modelfit.fit import fit_document, fit_tracks
+
+from _fitdata import W, L, simulated_tracks
+
+
+@pytest.fixture(scope="module")
+def model_data():
+    return simulated_tracks(0.3, 0.1, frames=4000, save_every=20, seed=5)
+
+
+def test_bootstrap_intervals_cover_and_the_model_describes_its_own_data(model_data):
+    result = fit_tracks(model_data, width=W, length=L, budget=6, seed=1)
+    ind = result.indirect
+    assert ind.n_simulations == 6
+    assert ind.Pi.interval[0] <= 0.3 <= ind.Pi.interval[1]
+    assert ind.D.interval[0] <= 0.1 <= ind.D.interval[1]
+    # replicas simulated with the recording's sampling: same frame count, same frame interval
+    assert ind.simulation["frames"] == 4000 and ind.simulation["dt_model"] == pytest.approx(0.2, rel=1e-3)
+    assert ind.goodness_of_fit["model_describes_data"] is True
+    doc = fit_document(result)
+    json.dumps(doc, allow_nan=False)
+    for key in ("Pi", "D", "Pi_interval", "D_interval", "physical", "method", "cost", "diagnostics"):
+        assert key in doc
+    assert doc["cost"]["n_simulations"] == 6 and doc["cost"]["seconds_total"] > 0
+    assert doc["theory"]["Pi_c"] == pytest.approx(2 * (0.012713 + doc["D"]), rel=1e-3)
+
+
+def test_dead_hexbugs_are_not_described_by_the_model(model_data):
+    """Six nodes whose polarities never move (dead batteries) are outside the model: the goodness of
+    fit says so (|z| of the M_perp histogram and of <M_perp^2> far beyond the replicas' spread)."""
+    table = model_data.copy()
+    table.attrs = model_data.attrs
+    th = table["theta"].to_numpy().reshape(-1, W * L).copy()
+    th[:, :6] = th[0, :6]
+    table["theta"] = th.ravel()
+    result = fit_tracks(table, width=W, length=L, budget=6, seed=1)
+    gof = result.indirect.goodness_of_fit
+    assert gof["model_describes_data"] is False
+    assert gof["p_value"] < 0.01
+    assert "DOES NOT DESCRIBE" in gof["verdict"]
