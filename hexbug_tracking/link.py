@@ -10,7 +10,8 @@ the top-left node as seen in the image (for a vertical ladder: column 0 on top, 
 
 :class:`SiteTracker` then follows every site on its own: each ring is searched only around its
 predicted position (last position plus last velocity, within ``RingModel.margin``), so identities
-cannot swap. A ring that cannot be measured (hidden by a hand, out of the frame) gets NaN and is
+cannot swap. A ring missed there (it moved faster than predicted) is looked for once more with
+rays reaching ``FAST_REACH`` times further. A ring that cannot be measured (hidden by a hand, out of the frame) gets NaN and is
 searched for again, every frame, within ``REACQUIRE_FRACTION`` of a lattice spacing of where it was
 last seen, away from the other rings; it is picked up again when a ring fit succeeds there.
 Per-site search windows make a global linker unnecessary here (trackpy's linker is the benchmark's
@@ -25,13 +26,15 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from .detect import RingModel, _circle_kernels, _peaks, measure_rings, N_ANGLES
+from .detect import RingModel, _circle_kernels, measure_rings, N_ANGLES
 from .errors import LatticeError
 
-__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION"]
+__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH"]
 
 #: A lost ring is searched for within this fraction of the lattice spacing of its last position.
 REACQUIRE_FRACTION = 0.45
+#: A ring missed where predicted is first looked for again with rays reaching this many margins.
+FAST_REACH = 2.5
 
 
 class LatticeFit:
@@ -244,6 +247,18 @@ class SiteTracker:
         res = measure_rings(frame, gray, guess, self.model, n_angles=self.n_angles, iterations=self.iterations,
                             engine=self.engine)
         ok = res["ok"].copy()
+        retry = np.flatnonzero(~ok & self.found)
+        if len(retry):
+            # moved further than the rays reach (fast motion): once more with a longer reach
+            wide = replace(self.model, search_px=FAST_REACH * self.model.margin)
+            again = measure_rings(frame, gray, guess[retry], wide, n_angles=self.n_angles,
+                                  iterations=self.iterations + 1, polarity=False, engine=self.engine)
+            centres = np.column_stack([again["x"], again["y"]])
+            fine = measure_rings(frame, gray, np.where(again["ok"][:, None], centres, np.nan), self.model,
+                                 n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
+            for k in res:
+                res[k][retry] = np.where(fine["ok"], fine[k], res[k][retry])
+            ok = res["ok"].copy()
         x, y = res["x"].copy(), res["y"].copy()
         lost = np.flatnonzero(~ok)
         for i in lost:
@@ -283,7 +298,13 @@ class SiteTracker:
         kx, ky = self._kernels
         resp = np.abs(cv2.filter2D(gx, -1, kx, borderType=cv2.BORDER_CONSTANT)
                       + cv2.filter2D(gy, -1, ky, borderType=cv2.BORDER_CONSTANT))
-        peaks = _peaks(resp, m.r_out / 2, 0.0)[:4]
+        peaks = []
+        for _ in range(3):  # the three strongest circle responses, each suppressing its surroundings
+            _, val, _, (px_, py_) = cv2.minMaxLoc(resp)
+            if not val > 0:
+                break
+            peaks.append((px_, py_, val))
+            cv2.circle(resp, (px_, py_), int(m.r_out), 0.0, -1)
         others = np.column_stack([x, y])[ok]
         for px, py, _ in peaks:
             gxy = np.array([[px + x0, py + y0]], float)

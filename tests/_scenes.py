@@ -35,7 +35,7 @@ def ladder_video(*, width=2, length=12, n_frames=8, resolution=(1280, 720), px_p
     n = width * length
     rng = np.random.default_rng(seed)
     t = np.arange(n_frames)
-    freq = rng.uniform(0.05, 0.2, (n, 2))
+    freq = rng.uniform(0.01, 0.06, (n, 2))  # cycles per frame: periods of 0.5-3 s at 30 frames/s
     phase = rng.uniform(0, 2 * np.pi, (n, 2))
     u = amplitude_px * np.sin(2 * np.pi * freq[None] * t[:, None, None] + phase[None])
     pos = cam.reference_px[None] + u

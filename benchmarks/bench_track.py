@@ -1,0 +1,302 @@
+"""Tracking speed and accuracy: the whole pipeline vs decoding alone vs a plain trackpy pipeline.
+
+Run:  python benchmarks/bench_track.py [--quick]
+(writes benchmarks/results/track_speed.csv, track_knobs.csv and track_knobs.png)
+
+The video is a camera-like 1920 x 1080 recording of a W = 2, L = 12 ladder (24 nodes) with ground
+truth: drawn by the scene renderer (modelfit.render) with blur, an illumination gradient, sensor
+noise and a 5 degree rotation, encoded as H.264 (libx264, crf 18) when imageio-ffmpeg is installed,
+else as mp4v (MPEG-4 part 2; this OpenCV build has no H.264 encoder).
+
+Side by side, in one run on the same file:
+
+- ``decode``: ``cv2.VideoCapture.read`` alone, frames per second;
+- ``hexbug``: :func:`hexbug_tracking.track.track_video`, decoding included, frames per second
+  (``fps_steady`` leaves out the one-off first-frame ring search), position and polarity RMSE;
+- ``trackpy``: what a user would write: ``trackpy.locate`` on every grey frame (diameter = ring
+  diameter), ``trackpy.link`` (memory 3), features assigned to nodes by nearest first-frame
+  position, and the body axis from ``cv2.moments`` of the thresholded body inside each ring; its
+  polarity error is axial (modulo 180 degrees: the moments do not tell head from tail), ours is
+  reported both ways.
+
+Then the accuracy-vs-time curve of the tracker's own knobs on the decoded frames in memory:
+rays per ring (``n_angles``), ray-casting passes (``iterations``), reach of the rays
+(``search_px``, the window a ring is looked for in) and downscaling the frames before tracking.
+The 1-minute load average is recorded with each row: on a shared machine times scale with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pandas as pd
+
+HERE = Path(__file__).resolve().parent
+#: Timings are the best of this many runs (the machine is shared; the best is the least disturbed).
+REPEATS = 3
+sys.path.insert(0, str(HERE.parent / "tests"))
+
+
+def _video(n_frames, tmp):
+    from _scenes import ffmpeg_exe, ladder_video, write_h264, write_video
+
+    eff = [{"type": "gaussian_blur", "sigma_px": 1.0}, {"type": "illumination_gradient", "strength": 0.3},
+           {"type": "sensor_noise", "sigma": 3.0}]
+    frames, pos, theta, vis = ladder_video(n_frames=n_frames, width=2, length=12, resolution=(1920, 1080),
+                                           px_per_cm=15.0, rotation_deg=5.0, effects=eff, seed=1, amplitude_px=8.0)
+    if ffmpeg_exe() is not None:
+        path, codec = write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264"
+    else:
+        path, codec = write_video(frames, Path(tmp) / "bench.mp4", codec="mp4v"), "mp4v"
+    return path, codec, pos, theta
+
+
+def _errors(x, y, th, pos, theta, axial=False):
+    err = np.hypot(x - pos[..., 0], y - pos[..., 1])
+    k = 2.0 if axial else 1.0
+    dth = np.angle(np.exp(1j * k * (th - theta))) / k
+    ok = np.isfinite(err)
+    return (float(np.sqrt(np.mean(err[ok] ** 2))), float(np.degrees(np.sqrt(np.nanmean(dth[ok] ** 2)))),
+            float(ok.mean()))
+
+
+def decode_fps(path):
+    best = 0.0
+    for _ in range(REPEATS):
+        cap = cv2.VideoCapture(str(path))
+        t0 = time.perf_counter()
+        n = 0
+        while True:
+            ok, _ = cap.read()
+            if not ok:
+                break
+            n += 1
+        cap.release()
+        best = max(best, n / (time.perf_counter() - t0))
+    return best, n
+
+
+def hexbug_run(path, n, **kw):
+    from hexbug_tracking.track import track_video
+
+    t0 = time.perf_counter()
+    track_video(path, width=2, length=12, last=0, progress=False, **kw)
+    t_init = time.perf_counter() - t0
+    t_all = np.inf
+    for _ in range(REPEATS):
+        t0 = time.perf_counter()
+        table = track_video(path, width=2, length=12, progress=False, **kw)
+        t_all = min(t_all, time.perf_counter() - t0)
+    t = table.sort_values(["frame", "node"])
+    shape = (n, 24)
+    return (t_all, t_init, t["x"].to_numpy().reshape(shape), t["y"].to_numpy().reshape(shape),
+            t["theta"].to_numpy().reshape(shape))
+
+
+def trackpy_run(path, pos0, r_in, r_out):
+    import trackpy as tp
+
+    tp.quiet()
+    diameter = int(2 * r_out) | 1
+    cap = cv2.VideoCapture(str(path))
+    feats, grays = [], []
+    t0 = time.perf_counter()
+    i = 0
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if i == 0:  # minmass from the first frame: half the mass of the 24th brightest feature
+            f0 = tp.locate(gray, diameter, engine="numba")
+            minmass = 0.5 * np.sort(f0["mass"].to_numpy())[-24]
+        f = tp.locate(gray, diameter, minmass=minmass, engine="numba")
+        f["frame"] = i
+        feats.append(f)
+        grays.append(gray)
+        i += 1
+    linked = tp.link(pd.concat(feats, ignore_index=True), search_range=r_in, memory=3)
+    n = i
+    first = linked[linked.frame == 0]
+    d = np.hypot(first.x.to_numpy()[:, None] - pos0[None, :, 0], first.y.to_numpy()[:, None] - pos0[None, :, 1])
+    near = d.min(axis=1) < r_in
+    node_of = dict(zip(first.particle.to_numpy()[near], d.argmin(axis=1)[near]))
+    x = np.full((n, 24), np.nan)
+    y = np.full((n, 24), np.nan)
+    th = np.full((n, 24), np.nan)
+    floor = float(np.median(grays[0]))
+    for row in linked.itertuples():
+        node = node_of.get(row.particle)
+        if node is None:
+            continue
+        x[row.frame, node], y[row.frame, node] = row.x, row.y
+        g = grays[row.frame]
+        x0, y0 = int(row.x - r_in), int(row.y - r_in)
+        patch = g[y0:y0 + int(2 * r_in) + 1, x0:x0 + int(2 * r_in) + 1].astype(np.float32)
+        yy, xx = np.mgrid[:patch.shape[0], :patch.shape[1]]
+        inside = np.hypot(xx + x0 - row.x, yy + y0 - row.y) < r_in - 2
+        mask = ((np.abs(patch - floor) > 30) & inside).astype(np.uint8)
+        m = cv2.moments(mask, binaryImage=True)
+        if m["m00"] > 0:
+            th[row.frame, node] = 0.5 * np.arctan2(2 * m["mu11"], m["mu20"] - m["mu02"])
+    return time.perf_counter() - t0, n, x, y, th
+
+
+def knobs(path, pos, theta, n_frames):
+    """Accuracy vs time of the tracker's knobs, frames decoded once into memory."""
+    from hexbug_tracking.detect import find_rings, to_gray
+    from hexbug_tracking.link import SiteTracker, assign_lattice, resolve_heading
+    from hexbug_tracking.video import open_source
+
+    with open_source(path) as src:
+        frames = [f for _, f in src.frames(0, n_frames - 1)]
+    rows = []
+
+    def run(label, knob, value, frames_, scale=1.0, n_angles=128, iterations=2, search_px=0.0):
+        found = find_rings(frames_[0], n_expected=24)
+        model = replace(found.attrs["model"], search_px=search_px)
+        fit = assign_lattice(found[["x", "y"]].to_numpy(), 2, 12)
+        p0 = found[["x", "y"]].to_numpy()[fit.order]
+        tr = SiteTracker(p0, np.full(24, np.nan), model, fit.spacing, n_angles=n_angles, iterations=iterations)
+        grays = [to_gray(f) for f in frames_]
+        tr.step(frames_[0], grays[0])  # compile / warm up
+        dt = np.inf
+        for _ in range(REPEATS):  # best of a few: the machine is shared
+            tr = SiteTracker(p0, np.full(24, np.nan), model, fit.spacing, n_angles=n_angles, iterations=iterations)
+            xs, ys, ts = [], [], []
+            t0 = time.perf_counter()
+            for f, g in zip(frames_, grays):
+                r = tr.step(f, g)
+                xs.append(r["x"])
+                ys.append(r["y"])
+                ts.append(r["theta"])
+            dt = min(dt, (time.perf_counter() - t0) / len(frames_))
+        x, y, th = np.array(xs) / scale, np.array(ys) / scale, np.array(ts)
+        # scaling maps pixel centres: x_full = (x_small + 0.5) / s - 0.5
+        if scale != 1.0:
+            x = (np.array(xs) + 0.5) / scale - 0.5
+            y = (np.array(ys) + 0.5) / scale - 0.5
+        rmse, th_rmse, found_frac = _errors(x, y, th, pos[:len(frames_)], theta[:len(frames_)])
+        rows.append({"knob": knob, "value": value, "label": label, "ms_per_frame": 1e3 * dt, "rmse_px": rmse,
+                     "theta_rmse_deg": th_rmse, "found": found_frac, "load_avg_1min": os.getloadavg()[0]})
+        print(f"  {label:>22}: {1e3 * dt:7.2f} ms/frame  rmse {rmse:.4f} px  theta {th_rmse:.3f} deg  "
+              f"found {found_frac:.3f}", flush=True)
+
+    for n_angles in (32, 64, 128, 256):
+        run(f"n_angles={n_angles}", "n_angles", n_angles, frames, n_angles=n_angles)
+    for it in (1, 2, 3):
+        run(f"iterations={it}", "iterations", it, frames, iterations=it)
+    for sp in (0.0, 8.0, 16.0):
+        run(f"search_px={sp:g}", "search_px", sp, frames, search_px=sp)
+    for s in (0.75, 0.5):
+        small = [cv2.resize(f, None, fx=s, fy=s, interpolation=cv2.INTER_AREA) for f in frames]
+        run(f"downscale={s:g}", "downscale", s, small, scale=s)
+    return pd.DataFrame(rows)
+
+
+def main(quick: bool = False, outdir=None) -> dict:
+    """Run the benchmark; write ``track_speed.csv``, ``track_knobs.csv`` and ``track_knobs.png``."""
+    from hexbug_tracking.tracks import atomic_write
+
+    outdir = Path(outdir) if outdir is not None else HERE / "results"
+    outdir.mkdir(parents=True, exist_ok=True)
+    n_frames = 60 if quick else 300
+    with tempfile.TemporaryDirectory() as tmp:
+        path, codec, pos, theta = _video(n_frames, tmp)
+        rows = []
+        fps_dec, n = decode_fps(path)
+        rows.append({"pipeline": "decode", "codec": codec, "frames": n, "fps": fps_dec, "fps_steady": fps_dec,
+                     "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
+                     "load_avg_1min": os.getloadavg()[0]})
+        print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
+        t_all, t_init, x, y, th = hexbug_run(path, n)
+        rmse, th_rmse, found = _errors(x, y, th, pos, theta)
+        th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
+        steady = (n - 1) / max(t_all - t_init, 1e-9)
+        rows.append({"pipeline": "hexbug", "codec": codec, "frames": n, "fps": n / t_all, "fps_steady": steady,
+                     "rmse_px": rmse, "theta_rmse_deg": th_rmse, "theta_axial_rmse_deg": th_ax, "found": found,
+                     "load_avg_1min": os.getloadavg()[0]})
+        print(f"hexbug track: {n / t_all:.1f} frames/s overall, {steady:.1f} steady ({steady / fps_dec:.2f} x decode); "
+              f"rmse {rmse:.4f} px, theta {th_rmse:.3f} deg", flush=True)
+        from hexbug_tracking.detect import find_rings
+
+        with _nullcap(path) as frame0:
+            model = find_rings(frame0, n_expected=24).attrs["model"]
+        t_tp, n_tp, xt, yt, tht = trackpy_run(path, pos[0], model.r_in, model.r_out)
+        rmse_t, _, found_t = _errors(xt, yt, tht, pos, theta)
+        th_ax_t = _errors(xt, yt, tht, pos, theta, axial=True)[1]
+        rows.append({"pipeline": "trackpy", "codec": codec, "frames": n_tp, "fps": n_tp / t_tp, "fps_steady": n_tp / t_tp,
+                     "rmse_px": rmse_t, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": th_ax_t, "found": found_t,
+                     "load_avg_1min": os.getloadavg()[0]})
+        print(f"trackpy pipeline: {n_tp / t_tp:.1f} frames/s; rmse {rmse_t:.3f} px, axial theta {th_ax_t:.2f} deg, "
+              f"found {found_t:.3f}", flush=True)
+        speed = pd.DataFrame(rows)
+        atomic_write(outdir / "track_speed.csv", lambda tmp_: speed.to_csv(tmp_, index=False, float_format="%.5g"))
+        print("knobs:", flush=True)
+        knob = knobs(path, pos, theta, min(n, 30 if quick else 100))
+    atomic_write(outdir / "track_knobs.csv", lambda tmp_: knob.to_csv(tmp_, index=False, float_format="%.5g"))
+    _plot(knob, speed, outdir / "track_knobs.png", quick)
+    return {"speed": speed, "knobs": knob}
+
+
+class _nullcap:
+    """Context manager yielding the first frame of a video."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        self.cap = cv2.VideoCapture(str(self.path))
+        ok, frame = self.cap.read()
+        return frame
+
+    def __exit__(self, *exc):
+        self.cap.release()
+        return False
+
+
+def _plot(knob, speed, path, quick):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hexbug_tracking.tracks import atomic_write
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
+    markers = {"n_angles": "o", "iterations": "s", "search_px": "^", "downscale": "D"}
+    for name, sub in knob.groupby("knob", sort=False):
+        for ax, col in zip(axes, ("rmse_px", "theta_rmse_deg")):
+            ax.plot(sub["ms_per_frame"], sub[col], marker=markers.get(name, "o"), label=name)
+            for _, r in sub.iterrows():
+                ax.annotate(f"{r['value']:g}", (r["ms_per_frame"], r[col]), textcoords="offset points",
+                            xytext=(4, 4), fontsize=7)
+    dec = speed.loc[speed.pipeline == "decode", "fps"].iloc[0]
+    for ax, col, name in zip(axes, ("rmse_px", "theta_rmse_deg"), ("position RMSE (px)", "polarity RMSE (deg)")):
+        ax.axvline(1e3 / dec, color="grey", ls="--", lw=1, label="decode time per frame")
+        ax.set_xlabel("tracking time per frame, 24 nodes, 1920x1080 (ms)")
+        ax.set_ylabel(name)
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("hexbug track: accuracy vs time of its knobs (defaults: n_angles=128, iterations=2, search_px=0, "
+                 "no downscale)" + (" [quick]" if quick else ""), fontsize=9)
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="fewer frames")
+    parser.add_argument("--outdir", default=None)
+    a = parser.parse_args()
+    main(quick=a.quick, outdir=a.outdir)
