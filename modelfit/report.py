@@ -124,6 +124,18 @@ def _save(fig, path: Path) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
 
 
+def _log_axes(ax, values, *, x=False) -> None:
+    """Log scale when some values are positive, else a note that nothing was found (no crash)."""
+    values = np.asarray(values, dtype=float)
+    if np.any(np.isfinite(values) & (values > 0)):
+        ax.set_yscale("log")
+        if x:
+            ax.set_xscale("log")
+    else:
+        ax.text(0.5, 0.5, "no spectral peak found\n(runs too short or no oscillation)", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+
+
 def _colors(name, n):
     from matplotlib import colormaps
 
@@ -208,8 +220,9 @@ def _fig3(res, outdir: Path) -> str:
     axes[0, 1].axhline(1 / np.sqrt(2 * n), color="k", ls="--", lw=1)
     axes[0, 1].legend(fontsize=7)
     axes[0, 1].set(xlabel=r"$\Pi/\omega_1^2$", ylabel=r"$\sqrt{\langle M_\perp^2\rangle}$", title="(c) N = 24")
-    axes[1, 1].set(xlabel=r"$\Pi/\omega_1^2$", ylabel="peak frequency (k/gamma)", yscale="log",
+    axes[1, 1].set(xlabel=r"$\Pi/\omega_1^2$", ylabel="peak frequency (k/gamma)",
                    title="(d) largest peak of the spectrum, band = Gaussian width")
+    _log_axes(axes[1, 1], stats["peak_frequency"])
     # onset frequency vs D (inset of d)
     so = _by_point(onset.table, ["D"], ["peak_frequency"])
     slope, slope_err, _ = power_law_fit(so["D"], so["peak_frequency"])
@@ -292,7 +305,8 @@ def _fig4_5(res, outdir: Path) -> str:
         if np.isfinite(slope):
             ax.loglog(dd, f0 * (dd / d0) ** slope, color="tab:blue", lw=1, label=f"fit: slope {slope:.2f}")
         ax.legend(fontsize=7)
-    ax.set(xscale="log", yscale="log", xlabel="D", ylabel="peak frequency", title="(4d) peak frequency, Pi = 5")
+    ax.set(xlabel="D", ylabel="peak frequency", title="(4d) peak frequency, Pi = 5")
+    _log_axes(ax, sn["peak_frequency"], x=True)
     # Fig. 5b, d: theta densities at Pi = 0.9 and 2 vs the weak-noise prediction
     dens = rail.curves["density"]
     dens_rows = []
@@ -315,7 +329,7 @@ def _fig4_5(res, outdir: Path) -> str:
     for c, d in zip(_colors("Blues", t["D"].nunique()), sorted(t["D"].unique())):
         s = sm[np.isclose(sm["D"], d)]
         ax.errorbar(s["Pi"], s["rms_m"], s["rms_m_err"], fmt="o", color=c, ms=4, label=f"D = {d:g}")
-    pp = np.linspace(0.0, t["Pi"].max(), 200)
+    pp = np.linspace(0.0, t["Pi"].max(), 41)  # each point integrates the deterministic orbit (slow)
     ax.plot(pp, [np.sqrt(theory.rail_mean_m2(p)) for p in pp], "k", lw=1.5)
     ax.axhline(1 / np.sqrt(2), color="k", ls="--", lw=1)
     ax.legend(fontsize=7)
