@@ -64,12 +64,23 @@ def test_fit_errors_exit_2_with_one_line(argv, message, plain_csv, tmp_path, cap
 
 @pytest.mark.slow
 def test_video_to_fit_end_to_end(tmp_path):
-    """Generated scene -> hexbug track -> hexbug fit: Pi and D within 10 % of the scene's truth."""
+    """Generated scene (the bundled sample scene: Pi = 0.0530, D = 0.01, 300 frames) -> hexbug track ->
+    hexbug fit: Pi and D within 10 % of the scene's truth."""
     import importlib.util
 
-    if importlib.util.find_spec("modelfit.scene") is None or importlib.util.find_spec("hexbug_tracking.commands.track") is None:
-        pytest.skip("hexbug scene / hexbug track are not available")
-    from modelfit import scene as scene_mod
-
-    pytest.skip("end-to-end scene -> track -> fit: scene defaults (frame interval, length) not settled yet; "
-                "see the report")
+    root = Path(__file__).resolve().parents[1]
+    scene = root / "sample_data" / "sample_scene.toml"
+    if (importlib.util.find_spec("modelfit.commands.scene") is None
+            or importlib.util.find_spec("hexbug_tracking.commands.track") is None or not scene.exists()):
+        pytest.skip("hexbug scene / hexbug track or the sample scene are not available")
+    assert main(["scene", str(scene), "-o", str(tmp_path / "scene")]) == 0
+    video = next(p for p in (tmp_path / "scene").iterdir() if p.name.startswith("video"))
+    assert main(["track", str(video), "--width", "2", "--length", "12", "-o", str(tmp_path / "tracks.parquet"),
+                 "--quiet"]) == 0
+    out = tmp_path / "FIT.json"
+    assert main(["fit", str(tmp_path / "tracks.parquet"), "-o", str(out), "--budget", "8"]) == 0
+    doc = json.loads(out.read_text())
+    truth = json.loads(json.dumps(__import__("hexbug_tracking.tracks", fromlist=["read_tracks"]).read_tracks(
+        tmp_path / "scene" / "truth.parquet").attrs["parameters"]["dynamics"]))
+    assert doc["Pi"] == pytest.approx(truth["Pi"], rel=0.10)
+    assert doc["D"] == pytest.approx(truth["D"], rel=0.10)
