@@ -149,13 +149,18 @@ class RingModel:
 
 
 def to_gray(frame: np.ndarray) -> np.ndarray:
-    """Grey levels (H, W) float32 of a BGR (H, W, 3) or grey (H, W) uint8/float frame."""
+    """Grey levels (H, W) of a BGR (H, W, 3) or grey (H, W) frame: uint8 for uint8 input, else float32.
+
+    (8-bit grey is what OpenCV's conversion gives anyway; keeping it 8-bit spares a full-frame copy.)
+    """
     frame = np.asarray(frame)
     if frame.ndim == 3:
         if frame.dtype != np.uint8 and frame.dtype != np.float32:
             frame = frame.astype(np.float32)
         frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-    return frame.astype(np.float32, copy=False)
+    if frame.dtype == np.uint8:
+        return np.ascontiguousarray(frame)
+    return np.ascontiguousarray(frame, np.float32)
 
 
 # ----------------------------------------------------------------------------- first frame
@@ -287,7 +292,7 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
             raise ParameterError(f"roi {tuple(roi)} does not lie inside the {w_full} x {h_full} frame")
         gray = gray_full[y0:y0 + rh, x0:x0 + rw]
     scales = _candidate_scales(gray.shape, ring_radius_px)
-    pyramid = [gray]
+    pyramid = [gray.astype(np.float32)]
     grads = []
     for level in range(max(s[0] for s in scales) + 1):
         if level > 0:
@@ -352,9 +357,9 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     centres = centres[keep]
     scores = strong[keep, 2]
     coarse = measure_rings(gray_full, None, centres, replace(model, search_px=max(2.0 ** level, 0.25 * r_in)),
-                           iterations=2, engine="numpy", polarity=False)
+                           iterations=2, engine="auto", polarity=False)
     centres = np.where(coarse["ok"][:, None], np.column_stack([coarse["x"], coarse["y"]]), centres)
-    res = measure_rings(gray_full, None, centres, model, iterations=3, engine="numpy", polarity=False)
+    res = measure_rings(gray_full, None, centres, model, iterations=3, engine="auto", polarity=False)
     ok = res["ok"]
     df = pd.DataFrame({"x": res["x"][ok], "y": res["y"][ok], "score": scores[ok], "r_in": res["r_in"][ok],
                        "r_out": res["r_out"][ok], "contrast": res["contrast"][ok]})
@@ -412,7 +417,7 @@ def estimate_colors(frame, centres, model: RingModel, *, marker_color=None) -> R
     if tol < 15:
         return replace(model, marker=None)
     model = replace(model, marker=tuple(float(v) for v in mc), marker_tolerance=float(tol))
-    res = measure_rings(frame, None, np.asarray(centres, float), model, iterations=1, engine="numpy")
+    res = measure_rings(frame, None, np.asarray(centres, float), model, iterations=1, engine="auto")
     area = float(np.median(res["marker_weight"])) if len(res["marker_weight"]) else 0.0
     return replace(model, marker_area=area) if area > 1.0 else replace(model, marker=None)
 
@@ -636,7 +641,7 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
     ----------
     frame : (H, W, 3) uint8 BGR array or None
         Colour frame (for the marker); may be a grey (H, W) array if ``gray`` is None.
-    gray : (H, W) float32 array or None
+    gray : (H, W) uint8 or float32 array or None
         Grey levels (computed from ``frame`` when None).
     centres : (N, 2) float array, pixels
         Starting guesses (e.g. last frame's centres); NaN rows are skipped. They must lie within
@@ -667,7 +672,7 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
     centres = np.asarray(centres, float).reshape(-1, 2)
     if gray is None:
         gray = to_gray(frame)
-    gray = np.ascontiguousarray(gray, np.float32)
+    gray = np.ascontiguousarray(gray) if np.asarray(gray).dtype == np.uint8 else np.ascontiguousarray(gray, np.float32)
     if engine == "numba":
         from ._detect_numba import measure_numba
 
