@@ -122,7 +122,7 @@ def model_curve(result, *, n_points: int = 7, frames: int | None = None, seed: i
     n_points : int
         Grid of Pi from 0.5 to 2 times max(Pi, Pi_c), log-spaced.
     frames : int, optional
-        Frames per simulation (default: the recording's, at most 4000).
+        Frames per simulation (default: the recording's, clipped to 1500-4000).
     seed : int
 
     Returns
@@ -141,7 +141,7 @@ def model_curve(result, *, n_points: int = 7, frames: int | None = None, seed: i
     kappa = result.direct.physical["kappa"].value
     dt_model = result.direct.diagnostics["dt"] * kappa
     sub = max(1, int(math.ceil(dt_model / MAX_SIM_DT - 1e-9)))
-    t_len = min(result.direct.diagnostics["frames"], 4000) if frames is None else frames
+    t_len = min(max(result.direct.diagnostics["frames"], 1500), 4000) if frames is None else frames
     burn = int(math.ceil(2.0 / w1 / dt_model))
     traj = simulate_ladder(network, pi=pis, noise=np.full(n_points, d), dt=dt_model / sub,
                            n_steps=(t_len + burn) * sub, save_every=sub, seed=seed, engine=engine)

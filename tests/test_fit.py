@@ -158,3 +158,30 @@ def test_accuracy_and_coverage_over_seeds(pi, noise, max_rel_se):
     else:
         assert np.median(pe) <= pse
     assert 0.85 <= cov_pi <= 1.0 and 0.85 <= cov_d <= 1.0
+
+
+def test_separate_stiffness_factor_is_one_for_the_ideal_ladder():
+    """Separate longitudinal / transverse rates on data from the ideal ladder: the factor is 1."""
+    table = simulated_tracks(0.3, 0.1, frames=4000, save_every=20, seed=8)
+    fit = fit_direct(table, width=W, length=L, separate_stiffness=True)
+    factor = fit.physical["kappa_perp_factor"]
+    assert abs(factor.value - 1.0) <= max(4 * factor.se, 2e-3)
+    assert abs(fit.Pi.value - 0.3) <= 4 * fit.Pi.se
+
+
+def test_softer_transverse_springs_are_seen_by_the_separate_factor():
+    """A W = 1 chain stretched by 1.6 but fitted as the 1.28 ideal ladder: its transverse modes are
+    (1 - 1/alpha) times the longitudinal ones, so the transverse rate factor is
+    (1 - 1/1.6) / (1 - 1/1.28) = 1.71 while the longitudinal kappa stays 1 (the real-ladder case of
+    a transverse stiffness that is not the ideal network's)."""
+    from hexbug_tracking.lattice import Ladder
+    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+
+    net = Ladder(1, 12, 1.6, spacing=10.0)          # W = 1: every transverse mode is an in-phase mode
+    traj = simulate_ladder(net, pi=0.15, noise=0.05, dt=0.01, n_steps=20 * 3999, save_every=20, seed=4)
+    table = trajectory_to_tracks(traj, net)
+    fit = fit_direct(table, width=1, length=12, prestretch=1.28, separate_stiffness=True)
+    expected = (1 - 1 / 1.6) / (1 - 1 / 1.28)
+    factor = fit.physical["kappa_perp_factor"]
+    assert factor.value == pytest.approx(expected, rel=0.02)
+    assert fit.physical["kappa"].value == pytest.approx(1.0, rel=0.01)
