@@ -5,6 +5,7 @@ sub-frame samples only when ``motion_blur`` is named); :class:`SceneVideo` is a 
 frame shape, ``get_frame(i)``, iteration, ``close()``) whose ground truth is exact;
 :func:`make_scene` writes the video, ``truth.parquet``, ``scene_resolved.toml`` and
 ``trajectory.npz``; :func:`render_tracks` re-renders any tracks table with a scene's camera.
+H.264 files are written by :mod:`modelfit.h264`.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from hexbug_tracking.tracks import atomic_write, write_tracks
 
 from .effects import ImagingChain, visibility
 from .render import render_frame
+from .h264 import h264_crf, write_h264
 from .scene import Scene, camera_mapping, load_scene, render_style, write_resolved
 
 __all__ = ["SceneMotion", "simulate_scene", "SceneVideo", "make_scene", "render_tracks", "write_video",
@@ -303,7 +305,16 @@ def scene_video(scene, *, frames: int | None = None, engine: str = "auto") -> tu
 
 
 def write_video(video: SceneVideo, path: str | os.PathLike, *, progress: bool = True) -> Path:
-    """Write every frame of ``video`` with OpenCV (container and codec from the scene), atomically."""
+    """Write every frame of ``video`` (container, codec and quality from the scene), atomically.
+
+    ``"h264"`` goes through ffmpeg (:func:`write_h264`), the other codecs through OpenCV's writer.
+    The frames go to a temporary file next to ``path``, renamed to ``path`` once complete.
+
+    Raises
+    ------
+    VideoError
+        The codec cannot be written (no ffmpeg, ffmpeg failed, OpenCV cannot open the writer).
+    """
     import cv2
 
     from hexbug_tracking.cli import progress as bar
@@ -311,16 +322,22 @@ def write_video(video: SceneVideo, path: str | os.PathLike, *, progress: bool = 
     path = Path(path)
     cam = video.scene.camera
     h, w = video.frame_shape[:2]
+
+    def frames():
+        return bar(video, total=len(video), desc="rendering", disable=None if progress else True)
+
+    if cam["codec"] == "h264":
+        return write_h264(frames(), path, size=(w, h), fps=cam["fps"], crf=h264_crf(cam["quality"]))
     tmp = path.with_name(f".{path.stem}.partial{path.suffix}")
     api = cv2.CAP_OPENCV_MJPEG if cam["codec"] == "MJPG" else cv2.CAP_FFMPEG
     writer = cv2.VideoWriter(str(tmp), api, cv2.VideoWriter_fourcc(*cam["codec"]), float(cam["fps"]), (w, h))
     if not writer.isOpened():
         raise VideoError(f"OpenCV cannot write {cam['codec']!r} into {path.name}; use container 'avi' with codec "
-                         "'MJPG' or 'FFV1', or 'mp4' with 'mp4v'")
+                         "'MJPG' or 'FFV1', or 'mp4' with 'h264' or 'mp4v'")
     if cam["codec"] == "MJPG":
         writer.set(cv2.VIDEOWRITER_PROP_QUALITY, float(cam["quality"]))
     try:
-        for frame in bar(video, total=len(video), desc="rendering", disable=None if progress else True):
+        for frame in frames():
             writer.write(frame)
         writer.release()
         os.replace(tmp, path)

@@ -21,6 +21,23 @@ plus the displacements ``u * self_alignment_length_cm`` are centred on the ladde
 by ``rotation_deg`` (image frame, y down: a positive angle turns x towards y, clockwise on screen),
 scaled by ``px_per_cm`` and put at the image centre plus ``offset_px``. Polarities turn by the same
 angle. Frame ``k`` shows model time ``burn_in + k * model_time_per_second / fps``.
+
+Video codecs (``[camera] container``, ``codec``, ``quality``; see :data:`CODECS`):
+
+- ``"h264"`` (mp4 only; the default for mp4): H.264 High profile, 4:2:0, written by the ffmpeg
+  binary of the ``imageio-ffmpeg`` package (libx264), fed the 8-bit BGR frames on a pipe
+  (:mod:`modelfit.h264`). ``quality`` (1..100) maps to x264's constant rate factor by
+  :func:`modelfit.h264.h264_crf`: piecewise linear through (100, crf 0), (95, crf 18: x264's
+  "visually lossless") and (1, crf 51, the worst), so the default quality 95 gives crf 18,
+  quality 81 crf 23 (x264's own default), quality 40 crf 37, quality 15 crf 46. Preset
+  ``veryfast`` (:data:`modelfit.h264.H264_PRESET`): at 1920 x 1080 it encodes in about the time
+  the renderer takes for a frame with a few effects, where ``medium`` takes 2-4 times longer for
+  files at most ~20 % smaller. One encoder thread, bit-exact colour conversion and container: the
+  same frames give the same bytes (for one ffmpeg build). Width and height must be even.
+  The codec's loss is in the written file only: :meth:`SceneVideo.get_frame` and the preview are
+  the frames before encoding (the ``compression`` effect, a JPEG round trip, acts on the frames).
+- ``"mp4v"`` (MPEG-4 part 2, mp4), ``"MJPG"``, ``"FFV1"`` (lossless), ``"XVID"`` (avi): OpenCV's
+  writer; ``quality`` is the JPEG quality of MJPG and is not used by the others.
 """
 
 from __future__ import annotations
@@ -49,9 +66,10 @@ _COLOURS_DARK_ON_LIGHT = {"floor_colour": [225, 225, 225], "ring_colour": [25, 2
                           "spring_colour": [95, 95, 95], "wall_colour": [130, 130, 130],
                           "body_colour": [70, 110, 190], "marker_colour": [230, 200, 40]}
 
-#: Container -> codecs this OpenCV build can write (checked: 'avc1'/'H264' fail, no H.264 encoder).
-CODECS = {"mp4": ("mp4v",), "avi": ("MJPG", "FFV1", "XVID")}
-
+#: Container -> codecs that can be written; the first is the container's default. ``"h264"`` goes
+#: through ffmpeg (imageio-ffmpeg's libx264); the others through OpenCV's writer (this
+#: opencv-python-headless build has no H.264 encoder: 'avc1' / 'H264' fail).
+CODECS = {"mp4": ("h264", "mp4v"), "avi": ("MJPG", "FFV1", "XVID")}
 
 @dataclass(frozen=True)
 class _Key:
@@ -308,8 +326,14 @@ def _derive(source, r, effects):
     if cam["codec"] is None:
         cam["codec"] = CODECS[cam["container"]][0]
     if cam["codec"] not in CODECS[cam["container"]]:
-        raise _err(source, f"[camera] codec = {cam['codec']!r} cannot be written to {cam['container']} by this "
-                           f"OpenCV build; use one of {', '.join(CODECS[cam['container']])}")
+        allowed = ", ".join(repr(c) for c in CODECS[cam["container"]])
+        other = [c for c, codecs in CODECS.items() if cam["codec"] in codecs]
+        hint = f" (or container {other[0]!r})" if other else ""
+        raise _err(source, f"[camera] codec = {cam['codec']!r} cannot be written to {cam['container']}; "
+                           f"use one of {allowed}{hint}")
+    if cam["codec"] == "h264" and (w % 2 or h % 2):
+        raise _err(source, f"[camera] resolution = {cam['resolution']} must have an even width and height for "
+                           "codec 'h264' (4:2:0 chroma); change the resolution or use codec 'mp4v'")
     palette = _COLOURS_LIGHT_ON_DARK if app["contrast"] == "light_on_dark" else _COLOURS_DARK_ON_LIGHT
     for key, colour in palette.items():
         if app[key] is None:

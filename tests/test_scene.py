@@ -47,7 +47,7 @@ def test_empty_scene_is_the_paper_ladder_with_every_default_filled():
     assert scene.dynamics["Pi"] == pytest.approx(4.17 * omega1_sq, rel=1e-12)
     assert all(v is not None for t in ("structure", "dynamics", "camera", "appearance")
                for v in getattr(scene, t).values())
-    assert scene.camera["codec"] == "mp4v" and scene.appearance["floor_colour"] == [32, 32, 32]
+    assert scene.camera["codec"] == "h264" and scene.appearance["floor_colour"] == [32, 32, 32]
     assert scene.n_frames == 301 and scene.steps_per_frame == 500     # 1500 / 5 + 1 frames, 5 / 0.01 steps
 
 
@@ -79,7 +79,10 @@ BAD = [
     ({"structure": {"prestretch": 0.9}}, ["[structure] prestretch", ">= 1.0"]),
     ({"dynamics": {"integrator": "rk4"}}, ["[dynamics] integrator", "'euler'", "'heun'"]),
     ({"camera": {"container": "mkv"}}, ["[camera] container", "'mp4'", "'avi'"]),
-    ({"camera": {"codec": "avc1"}}, ["[camera] codec", "mp4v"]),
+    ({"camera": {"codec": "avc1"}}, ["[camera] codec = 'avc1'", "'h264'", "'mp4v'"]),
+    ({"camera": {"container": "avi", "codec": "h264"}}, ["[camera] codec = 'h264'", "'MJPG'", "'FFV1'", "'XVID'",
+                                                         "container 'mp4'"]),
+    ({"camera": {"resolution": [1281, 720]}}, ["even", "[camera] resolution", "'h264'", "'mp4v'"]),
     ({"appearance": {"ring_colour": [300, 0, 0]}}, ["ring_colour", "0..255"]),
     ({"camera": {"resolution": [640]}}, ["[camera] resolution", "two numbers"]),
     ({"effects": [{"type": "sensor_noise", "sigma": -2}]}, ["sensor_noise", "sigma", ">= 0"]),
@@ -501,3 +504,121 @@ def test_dynamics_extra_options_reach_the_simulator():
     assert np.abs(base.u - nonlinear.u).max() > 1e-6
     with pytest.raises(SceneError, match="extra"):
         simulate_scene(small(dynamics={"extra": {"bogus": 1}}))
+
+
+# ----------------------------------------------------------------------------- video codecs
+
+def _decode(path):
+    """All frames of a video file read back by OpenCV, and its announced count, fps and size."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    info = (int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), cap.get(cv2.CAP_PROP_FPS),
+            int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(f)
+    cap.release()
+    return np.array(frames), info
+
+
+def test_h264_crf_mapping():
+    from modelfit.h264 import h264_crf
+
+    assert [h264_crf(q) for q in (100, 95, 81, 50, 40, 15, 1)] == [0, 18, 23, 34, 37, 46, 51]
+    crfs = [h264_crf(q) for q in range(1, 101)]
+    assert all(a >= b for a, b in zip(crfs, crfs[1:]))
+
+
+def test_h264_scene_decodes_with_its_frame_count_size_fps_and_frames(tmp_path):
+    # fps 25: 2.4 model time units a frame, 5 frames over the 10 units
+    scene = small(camera={"codec": "h264", "fps": 25.0})
+    paths = make_scene(scene, tmp_path, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene_resolved.toml", "trajectory.npz", "truth.parquet",
+                                                           "video.mp4"]               # no partial file left
+    decoded, (count, fps, w, h) = _decode(paths["video"])
+    assert (count, fps, w, h) == (5, 25.0, 240, 120) and decoded.shape == (5, 120, 240, 3)
+    video = scene_video(scene)[0]
+    err = decoded.astype(float) - np.array([video.get_frame(i) for i in range(5)])
+    # measured (quality 95 = crf 18): mean |error| 1.7-2.2 grey levels a frame, of which ~0.9 is the floor
+    # 32 -> 31 of limited-range YUV; the rest is at the edges (4:2:0 chroma, quantization)
+    assert np.abs(err).mean(axis=(1, 2, 3)).max() < 3.0
+    assert abs(err.mean()) < 1.5
+
+
+def test_h264_quality_sets_the_loss(tmp_path):
+    """Lower quality (higher crf) loses more; crf 0 keeps greys to 1 level (limited-range 8-bit YUV)."""
+    from scipy.ndimage import distance_transform_edt
+
+    def round_trip(scene, name):
+        decoded, _ = _decode(make_scene(scene, tmp_path / name, progress=False)["video"])
+        video = scene_video(scene)[0]
+        return decoded.astype(int), np.array([video.get_frame(i) for i in range(len(video))]).astype(int)
+
+    maes, runs = [], {}
+    for q in (100, 95, 40, 15):                                   # crf 0, 18, 37, 46
+        runs[q] = round_trip(small(camera={"codec": "h264", "quality": q}), str(q))
+        maes.append(np.abs(runs[q][0] - runs[q][1]).mean())
+    assert maes == sorted(maes) and len(set(maes)) == 4
+    # measured mean |error|: 1.21, 2.02, 5.95, 9.30 grey levels (crf 0: mostly the floor 32 -> 31)
+    assert maes[0] < 1.5 and maes[-1] > 6.0
+    # crf 0: grey pixels (floor, rings, springs) at least 4 px from colour (the 4:2:0 chroma filter
+    # spreads over ~3 px; measured: 4 levels at 3 px, 1 beyond) come back within one level
+    # (limited-range 8-bit YUV)
+    decoded, frames = runs[100]
+    grey = np.all(frames == frames[..., :1], axis=-1)
+    far = np.array([distance_transform_edt(g) for g in grey]) >= 4
+    assert far.mean() > 0.9 and np.abs(decoded - frames)[far].max() <= 1
+
+
+def test_h264_same_frames_same_bytes(tmp_path):
+    fx = ({"type": "sensor_noise"}, {"type": "flicker", "jitter": 0.02}, {"type": "camera_shake"})
+    a = make_scene(small(*fx, camera={"codec": "h264"}), tmp_path / "a", progress=False)["video"]
+    b = make_scene(small(*fx, camera={"codec": "h264"}), tmp_path / "b", progress=False)["video"]
+    c = make_scene(small(*fx, camera={"codec": "h264", "seed": 1}), tmp_path / "c", progress=False)["video"]
+    assert a.read_bytes() == b.read_bytes() and a.read_bytes() != c.read_bytes()
+
+
+@pytest.mark.parametrize("container,codec", [("mp4", "mp4v"), ("avi", "MJPG"), ("avi", "FFV1"), ("avi", "XVID")])
+def test_opencv_codecs_still_write_every_frame(tmp_path, container, codec):
+    scene = small(camera={"container": container, "codec": codec})
+    paths = make_scene(scene, tmp_path, progress=False)
+    decoded, (count, fps, w, h) = _decode(paths["video"])
+    assert paths["video"].name == f"video.{container}" and decoded.shape == (6, 120, 240, 3)
+    assert (fps, w, h) == (30.0, 240, 120)
+    frames = np.array([f for f in scene_video(scene)[0]])
+    assert np.abs(decoded.astype(float) - frames).mean() < (0.01 if codec == "FFV1" else 6.0)
+
+
+def test_ffmpeg_failure_is_one_line_with_what_it_said(tmp_path):
+    from hexbug_tracking.errors import VideoError
+    from modelfit.h264 import write_h264
+
+    frames = [np.zeros((16, 32, 3), np.uint8)] * 3
+    with pytest.raises(VideoError) as info:
+        write_h264(frames, tmp_path / "v.mp4", size=(32, 16), fps=30.0, crf=18, preset="no-such-preset")
+    msg = str(info.value)
+    assert "\n" not in msg and "ffmpeg could not encode v.mp4" in msg and "invalid preset 'no-such-preset'" in msg
+    assert list(tmp_path.iterdir()) == []                        # neither the video nor a partial file
+    with pytest.raises(VideoError, match=r"frame 1 is uint8 \(16, 30, 3\)"):
+        write_h264([frames[0], np.zeros((16, 30, 3), np.uint8)], tmp_path / "v.mp4", size=(32, 16), fps=30.0, crf=18)
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(VideoError, match="even frame size"):
+        write_h264(frames, tmp_path / "v.mp4", size=(31, 16), fps=30.0, crf=18)
+
+
+def test_missing_ffmpeg_says_what_to_install(tmp_path, monkeypatch):
+    import imageio_ffmpeg
+
+    from hexbug_tracking.errors import VideoError
+
+    def no_binary():
+        raise RuntimeError("No ffmpeg exe could be found")
+
+    monkeypatch.setattr(imageio_ffmpeg, "get_ffmpeg_exe", no_binary)
+    with pytest.raises(VideoError, match="imageio-ffmpeg.*'mp4v'"):
+        make_scene(small(camera={"codec": "h264"}), tmp_path, progress=False)
+    assert not (tmp_path / "video.mp4").exists()
