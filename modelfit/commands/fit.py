@@ -9,7 +9,7 @@ from hexbug_tracking.errors import ParameterError
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
-        "fit", help="fit the model's Pi and D (with 95 % intervals) to a tracks table",
+        "fit", help="fit the model's Pi and D (with 95 %% intervals) to a tracks table",
         description="Fit the elasto-active coupling Pi and the angular noise D of eq:N_harmonic_approx to a "
                     "tracks table (pixels and seconds from a video, or model units from a simulation; a plain "
                     "CSV with only the tracks columns works, the sampling interval comes from 'time'). Step 1: "
