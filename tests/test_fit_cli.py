@@ -84,3 +84,11 @@ def test_video_to_fit_end_to_end(tmp_path):
         tmp_path / "scene" / "truth.parquet").attrs["parameters"]["dynamics"]))
     assert doc["Pi"] == pytest.approx(truth["Pi"], rel=0.10)
     assert doc["D"] == pytest.approx(truth["D"], rel=0.10)
+
+
+@pytest.mark.parametrize("command", ["fit", "compare"])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    assert "Pi" in capsys.readouterr().out
