@@ -11,7 +11,8 @@ Order of the chain (fixed, physical): the scene is drawn (``floor_texture`` unde
 in the scene), ``camera_shake`` (the whole image moves), ``gaussian_blur`` (optics),
 ``illumination_gradient`` and ``vignette`` (a fixed gain map), ``flicker`` (a gain per frame),
 ``contrast``, ``sensor_noise``, quantization to 8 bits, then ``compression`` (a JPEG round trip,
-standing in for a lossy camera codec; this OpenCV build cannot write H.264).
+standing in for a lossy camera codec on the in-memory frames; for a real codec in the written file use
+``[camera] codec = "h264"``).
 """
 
 from __future__ import annotations
