@@ -30,9 +30,9 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from .errors import LatticeError, ParameterError, VideoError
+from .errors import ParameterError, VideoError
 
-__all__ = ["RingModel", "find_rings", "measure_rings", "to_gray", "resolve_engine", "parse_color",
+__all__ = ["RingModel", "find_rings", "measure_rings", "to_gray", "is_black", "resolve_engine", "parse_color",
            "estimate_colors", "RAY_STEP_PX", "N_ANGLES"]
 
 #: Radial step of the profile samples along each ray (pixels).
@@ -51,8 +51,9 @@ _OUTLIER_SIGMAS = 3.5
 _OUTLIER_FLOOR_PX = 0.03
 #: A ring is measured only if this fraction of its 2 * n_angles edge points survive.
 _MIN_POINT_FRACTION = 0.3
-#: Rays are cast again from the new centre only if the fit moved it by more than this (pixels).
-_RECAST_PX = 0.1
+#: Rays are cast again from the new centre only if the fit moved it by more than this (pixels):
+#: rays from a centre that far off still meet the edges where they are (see benchmarks/track_knobs).
+_RECAST_PX = 0.5
 #: Body pixels: contrast above this fraction of the largest contrast inside the ring.
 _BODY_THRESHOLD = 0.2
 _NAMED_COLORS = {"red": (0, 0, 255), "green": (0, 255, 0), "blue": (255, 0, 0), "yellow": (0, 255, 255),
@@ -651,7 +652,7 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
         Rays per ring.
     iterations : int
         Most passes of (cast rays, fit) per ring; a pass re-casts the rays from the last centre, and
-        is skipped once the centre moved by less than 0.1 px.
+        is skipped once the centre moved by less than 0.5 px.
     polarity : bool
         Also measure the Hexbug body axis and marker.
     engine : {"auto", "numpy", "numba"}
@@ -684,6 +685,3 @@ def is_black(frame: np.ndarray, *, level: float = 8.0) -> bool:
     """True if every pixel of the frame is darker than ``level`` grey levels (a blank frame)."""
     return bool(np.asarray(frame).max() < level)
 
-
-__all__.append("is_black")
-_ = LatticeError  # re-exported for the tracker's error messages
