@@ -232,7 +232,8 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
             tracker = SiteTracker(lattice_info["reference_positions"], np.full(width * length, np.nan), model,
                                   lattice_info["spacing_px"], n_angles=n_angles, iterations=iterations, engine=engine)
             if chunks:
-                state = json.loads(Path(str(chunks[-1]).replace(".parquet", ".state.json")).read_text())
+                last_chunk = chunks[-1]
+                state = json.loads(last_chunk.with_name(last_chunk.stem + ".state.json").read_text())
                 tracker.restore(state["tracker"])
                 start = int(state["next_frame"])
             else:

@@ -298,3 +298,28 @@ def test_hard_1280x720(case):
     assert s["missed"] == 0 and s["invented"] == 0 and s["swaps"] == 0
     assert s["flips"] <= 0.001 * vis.sum()
     assert s["rmse"] <= 0.15 and s["theta_rmse_deg"] <= 3.0
+
+
+def test_cli_resume_after_interruption(tmp_path, capsys):
+    from hexbug_tracking.video import VideoFile
+
+    frames, pos, theta, vis = ladder_video(n_frames=12, seed=19, **SMALL)
+    path = write_video(frames, tmp_path / "v.mkv", codec="FFV1")
+    out = tmp_path / "t.parquet"
+
+    class Stop(VideoFile):
+        def get_frame(self, i):
+            if i == 8:
+                raise KeyboardInterrupt
+            return super().get_frame(i)
+
+    with pytest.raises(KeyboardInterrupt):
+        track_video(Stop(path), width=2, length=4, chunk=3, resume_dir=tmp_path / "t.parquet.partial",
+                    progress=False)
+    assert len(list((tmp_path / "t.parquet.partial").glob("chunk_*.parquet"))) == 2
+    code, stdout, err = _run(capsys, path, "--width", 2, "--length", 4, "-o", out, "--chunk", 3, "--resume")
+    assert code == 0, err
+    table = read_tracks(out)
+    assert sorted(table["frame"].unique()) == list(range(12))
+    assert _scores(table, pos, theta)["rmse"] < 0.02
+    assert not (tmp_path / "t.parquet.partial").exists()
