@@ -9,24 +9,31 @@ with ``v0 = F0/gamma``, ``kappa = k/gamma``; the dimensionless parameters are ``
 and ``D = D_r/kappa``. The estimator works on tracked frames sampled every ``dt``:
 
 * **Positions** (projected on the normal modes ``phi_k`` of the ideal ladder, where the equation is
-  diagonal): the exact solution over one frame with the polarity interpolated linearly between
-  frames (a first-order hold), ``q_k(t+1) = a_k q_k(t) + v0 [w0_k p_k(t) + w1_k p_k(t+1)] + c_k``
-  with ``a_k = exp(-kappa omega_k^2 dt)``: no finite-difference bias whatever ``kappa omega^2 dt``.
-  Localization noise on ``q_k(t)`` would bias ``kappa`` (errors in variables); the moment conditions
-  use the *previous* frame (``q_k(t-1)``, ``p_k(t-1)``) as instruments, whose noise is independent,
-  so the estimate is consistent with or without noise (generalized method of moments, profiled
-  over ``v0`` and the intercepts, one-dimensional search over ``log kappa``, or two-dimensional
-  with separate longitudinal and transverse factors).
-* **Localization noise** ``sigma_pos`` from the lag-1 autocovariance of the position residuals
-  (``-a_k sigma^2`` for white noise).
-* **Angles**: ``dtheta = (1/l_a) n_perp(theta_mid) . du + noise``: least squares of the angular
-  increments on ``n_perp . du``, with the attenuation of the regressor by the localization noise
-  removed (``2 sigma_pos^2`` per increment), and ``2 D_r dt`` from the residual variance plus twice
-  its lag-1 autocovariance (which cancels the ``2 sigma_theta^2`` of noisy angles; used only when
-  the autocovariance says the noise is there, otherwise the plain variance, which is twice as
-  precise).
-* **Uncertainties**: delete-a-block jackknife over ``n_blocks`` contiguous time blocks, on the
-  block sums of the cross-products (cheap: nothing is recomputed from the frames).
+  diagonal): an output-error fit ``q_k(t) = v0 F_k(t; kappa omega_k^2) + r_k + s_k a_k^t``, where
+  ``F_k`` is the exact response of mode ``k`` to the *measured polarities* (first-order hold between
+  frames, so no finite-difference bias whatever ``kappa omega^2 dt``), ``r_k`` the reference (fitted
+  unless the table carries the exact one) and ``s_k`` the initial transient. The regressors are
+  built from the angles only, so localization noise on the positions is plain output noise: least
+  squares stays unbiased. Profiled over ``v0`` and the nuisances, one-dimensional search over
+  ``log kappa`` (or two, with separate longitudinal / transverse rates). ``sigma_pos`` is the rms
+  residual (an upper bound on the localization noise).
+* **Angles**: ``dtheta ~ (1/l_a) x`` with ``x = n_perp(theta_t) . [u_pred(t+1) - u(t)]``, the
+  displacement increment the fitted position equation predicts from the (noise-free, model-
+  filtered) state at ``t`` with the polarities held. Using the state at ``t`` only keeps the
+  regressor from responding to the angular noise of the interval (the observed increment does: fast
+  modes follow the polarities within a frame, which biased ``1/l_a`` several-fold at dt = 1).
+  ``2 D_r dt_eff`` is the residual variance, plus twice its lag-1 autocovariance when the angles are
+  noisy (the autocovariance is ``-sigma_theta^2``: it cancels the ``2 sigma_theta^2`` of noisy angles;
+  applied only when it is resolved, more than 3 standard errors, otherwise the plain variance, twice
+  as precise); with noisy angles ``1/l_a`` uses the previous frame's regressor as an instrument.
+  ``dt_eff`` corrects, to first order, for the sampling interval: the noise of the interval turns
+  the polarities, which changes their drift within that same interval.
+* **Uncertainties**: delete-a-block jackknife over ``n_blocks`` contiguous time blocks, on block
+  sums (Grams) of the regressions; the stiffness optimum of each deletion from a quadratic fit of
+  the criterion on a small grid.
+
+The arithmetic kernels (the Gram sums, a numba kernel with its numpy reference, the output-error
+criterion, the angular regressor) live in :mod:`modelfit._fit_kernels`.
 
 A parameter the data cannot determine comes back as an :class:`Estimate` with
 ``identifiable=False``, an unbounded interval and the reason, never NaN.
@@ -38,13 +45,14 @@ import math
 import time as _time
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 import pandas as pd
-from scipy import optimize
 
 from hexbug_tracking.errors import ParameterError, TracksFileError
 from hexbug_tracking.lattice import Ladder, SpringNetwork, normal_modes
+
+from ._fit_kernels import (_OutputError, _angle_block_stats, _angle_regressor, _angle_solve, _jackknife_positions,
+                           _minimize_log_kappa)
 
 __all__ = ["Estimate", "DirectFit", "TrackArrays", "tracks_to_arrays", "estimate_direct", "fit_direct",
            "Z95", "MIN_FRAMES"]
@@ -251,18 +259,6 @@ def tracks_to_arrays(table: pd.DataFrame, *, width: int, length: int) -> TrackAr
 # position equation
 # ----------------------------------------------------------------------------------------------
 
-def _hold_weights(lam: np.ndarray, dt: float):
-    """a = exp(-lam dt) and first-order-hold weights w0 (for p(t)) and w1 (for p(t+1))."""
-    h = lam * dt
-    a = np.exp(-h)
-    small = h < 1e-3
-    hs = np.where(small, 1.0, h)
-    # w0 = (1 - e^-h (1 + h)) / (lam^2 dt) = dt * (1 - e^-h(1+h)) / h^2
-    g0 = np.where(small, 0.5 - h / 3 + h * h / 8, (1 - a * (1 + hs)) / hs ** 2)
-    g_all = np.where(small, 1 - h / 2 + h * h / 6, -np.expm1(-hs) / hs)
-    return a, dt * g0, dt * (g_all - g0)
-
-
 def _complete_positions(pos: np.ndarray, theta: np.ndarray, network: SpringNetwork, max_gap: int):
     """Bridge short gaps in time; rebuild nodes missing most of the time quasi-statically.
 
@@ -311,333 +307,6 @@ def _complete_positions(pos: np.ndarray, theta: np.ndarray, network: SpringNetwo
         info["rebuilt_nodes"] = [int(i) for i in lost]
         info["_rebuild"] = (lost, lost_dof, keep_dof, gain)
     return pos, theta, info
-
-
-def _block_sums(values: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """Sums of ``values`` (T, ...) over contiguous time blocks starting at ``starts``."""
-    return np.add.reduceat(values, starts, axis=0)
-
-
-def _grams_numpy(q, p, obs, a, w0, w1, starts):
-    """Reference: response F by recursion, then per-block Grams of [q, F, 1, a^t] (B, K, 4, 4)."""
-    t_len, k = q.shape
-    f = np.empty_like(p)
-    f[0] = w1 * p[0]
-    for t in range(1, t_len):
-        f[t] = a * f[t - 1] + w0 * p[t - 1] + w1 * p[t]
-    with np.errstate(under="ignore"):
-        tr = a[None, :] ** np.arange(t_len)[:, None]
-    w = obs[:, None, None] * np.stack([q, f, np.ones_like(f), tr], axis=-1)
-    wt = np.ascontiguousarray(w.transpose(1, 2, 0))                 # (K, 4, T)
-    bounds = list(starts) + [t_len]
-    return np.stack([wt[:, :, s:e] @ wt[:, :, s:e].transpose(0, 2, 1) for s, e in zip(bounds[:-1], bounds[1:])])
-
-
-@numba.njit(cache=True)
-def _grams_numba(q, p, obs, a, w0, w1, starts):
-    """Compiled kernel of :func:`_grams_numpy` (same recursion, same sums)."""
-    t_len, k = q.shape
-    nb = starts.size
-    g = np.zeros((nb, k, 4, 4))
-    f = np.zeros(k)
-    tr = np.ones(k)
-    b = 0
-    for t in range(t_len):
-        while b + 1 < nb and t >= starts[b + 1]:
-            b += 1
-        for m in range(k):
-            if t == 0:
-                f[m] = w1[m] * p[0, m]
-            else:
-                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
-                tr[m] = tr[m] * a[m]
-                if tr[m] < 1e-300:
-                    tr[m] = 0.0
-        if obs[t] > 0:
-            for m in range(k):
-                qq = q[t, m]
-                ff = f[m]
-                ee = tr[m]
-                gb = g[b, m]
-                gb[0, 0] += qq * qq
-                gb[0, 1] += qq * ff
-                gb[0, 2] += qq
-                gb[0, 3] += qq * ee
-                gb[1, 1] += ff * ff
-                gb[1, 2] += ff
-                gb[1, 3] += ff * ee
-                gb[2, 2] += 1.0
-                gb[2, 3] += ee
-                gb[3, 3] += ee * ee
-    for b in range(nb):
-        for m in range(k):
-            for i in range(4):
-                for j in range(i):
-                    g[b, m, i, j] = g[b, m, j, i]
-    return g
-
-
-def _scaled_pinv(zz: np.ndarray) -> np.ndarray:
-    """Pseudo-inverse of a stack of small Gram matrices, column-scaled; vanishing columns (a transient
-    that has decayed to nothing) drop out instead of overflowing."""
-    d = np.sqrt(np.maximum(np.einsum("kii->ki", zz), 0.0))
-    alive = d > 1e-90  # the transient column of a fast mode decays to nothing
-    ds = np.where(alive, d, 1.0)
-    both = alive[:, :, None] & alive[:, None, :]
-    zs = np.where(both, zz / ds[:, :, None] / ds[:, None, :], 0.0)
-    inv = np.linalg.pinv(zs, rcond=1e-12)
-    return np.where(both, inv / ds[:, :, None] / ds[:, None, :], 0.0)
-
-
-class _OutputError:
-    """Output-error fit of the position equation in the mode basis.
-
-    ``q_k(t) = v0 F_k(t; lam_k) + r_k + s_k exp(-lam_k t dt) + e_k(t)`` where ``F_k`` is the exact
-    response of mode ``k`` (rate ``lam_k = kappa omega_k^2``) to the measured polarity projection
-    ``p_k`` (first-order hold between frames), ``r_k`` the reference (fitted unless known) and
-    ``s_k`` the initial transient. The regressors are built from the angles only, so localization
-    noise on the positions is plain output noise: least squares stays unbiased, at any frame
-    interval.
-    """
-
-    def __init__(self, q, obs, p, omega2, kind_perp, dt, ref_known, starts, engine="numba"):
-        self.engine = engine
-        self.q = np.where(obs[:, None], q, 0.0)
-        self.obs = obs.astype(float)
-        self.p = p
-        self.omega2 = omega2
-        self.kind_perp = kind_perp
-        self.dt = dt
-        self.ref_known = ref_known
-        self.starts = starts
-        self.tt = np.arange(len(q)) * dt
-        self._cache = {}
-
-    def kappas(self, log_kappa):
-        lk = np.atleast_1d(log_kappa)
-        return np.where(self.kind_perp, np.exp(lk[-1]), np.exp(lk[0]))
-
-    def response(self, lam):
-        """F (T, K) for the rates lam (K,)."""
-        from scipy.signal import lfilter
-
-        a, w0, w1 = _hold_weights(lam, self.dt)
-        f = np.empty_like(self.p)
-        for k in range(len(lam)):
-            f[:, k] = lfilter([w1[k], w0[k]], [1.0, -a[k]], self.p[:, k])
-        return f  # same recursion as the Gram kernels: f[0] = w1 p[0], f[t] = a f[t-1] + w0 p[t-1] + w1 p[t]
-
-    def block_grams(self, lam):
-        """Per-block sums of the products of [q, F, 1, transient] per mode: (B, K, 4, 4)."""
-        key = tuple(np.round(np.log(lam), 12))
-        if key in self._cache:
-            return self._cache[key]
-        a, w0, w1 = _hold_weights(lam, self.dt)
-        if self.engine == "numba":
-            g = _grams_numba(self.q, self.p, self.obs, a, w0, w1, self.starts.astype(np.int64))
-        else:
-            g = _grams_numpy(self.q, self.p, self.obs, a, w0, w1, self.starts)
-        if len(self._cache) > 400:
-            self._cache.clear()
-        self._cache[key] = g
-        return g
-
-    def profile(self, g):
-        """Per-mode profiled sums (S_qq, S_qF, S_FF) from Grams (K, 4, 4) after removing the nuisances."""
-        nz = [3] if self.ref_known else [2, 3]
-        zinv = _scaled_pinv(g[:, nz][:, :, nz])
-        zq = g[:, nz, 0]
-        zf = g[:, nz, 1]
-        sqq = g[:, 0, 0] - np.einsum("kz,kzy,ky->k", zq, zinv, zq)
-        sqf = g[:, 0, 1] - np.einsum("kz,kzy,ky->k", zq, zinv, zf)
-        sff = g[:, 1, 1] - np.einsum("kz,kzy,ky->k", zf, zinv, zf)
-        return sqq, sqf, sff
-
-    def solve_sums(self, g):
-        """v0, SSE and per-mode nuisances from a summed Gram (K, 4, 4)."""
-        sqq, sqf, sff = self.profile(g)
-        den = sff.sum()
-        v0 = sqf.sum() / den if den > 0 else 0.0
-        sse = sqq - 2 * v0 * sqf + v0 ** 2 * sff
-        return float(v0), float(max(sse.sum(), 0.0)), sse, float(den)
-
-    def sse(self, log_kappa, drop=None):
-        g = self.block_grams(self.kappas(log_kappa) * self.omega2)
-        gs = g.sum(0) if drop is None else g.sum(0) - g[drop]
-        return self.solve_sums(gs)[1]
-
-    def nuisances(self, log_kappa, v0):
-        """r_k and s_k at the full-data optimum."""
-        g = self.block_grams(self.kappas(log_kappa) * self.omega2).sum(0)
-        nz = [3] if self.ref_known else [2, 3]
-        rhs = g[:, nz, 0] - v0 * g[:, nz, 1]
-        coef = np.einsum("kzy,ky->kz", _scaled_pinv(g[:, nz][:, :, nz]), rhs)
-        if self.ref_known:
-            return np.zeros(len(self.omega2)), coef[:, 0]
-        return coef[:, 0], coef[:, 1]
-
-    def fitted(self, log_kappa, v0):
-        """Model displacements q - r (T, K) from the fitted response and transient."""
-        lam = self.kappas(log_kappa) * self.omega2
-        r, s = self.nuisances(log_kappa, v0)
-        a, w0, w1 = _hold_weights(lam, self.dt)
-        f = self.response(lam)
-        with np.errstate(under="ignore"):
-            tr = a[None, :] ** np.arange(len(f))[:, None]
-        return v0 * f + s * tr, r
-
-
-def _jackknife_positions(oe: _OutputError, lk, separate: bool, n_blocks: int):
-    """Delete-a-block optima (log kappa, v0) from a quadratic fit of the SSE on a small grid.
-
-    The per-block Grams are computed once per grid point, so each deletion costs nothing; the grid
-    is widened until every deletion's optimum lies inside it.
-    """
-    lk = np.atleast_1d(np.asarray(lk, float))
-    half = 0.01
-    omega2, perp = oe.omega2, oe.kind_perp
-    for _ in range(6):
-        offs = np.linspace(-half, half, 5)
-        grams = [oe.block_grams(np.exp(lk[0] + o) * omega2) if not separate else None for o in offs]
-        out, inside = [], True
-        if not separate:
-            tot = [g.sum(0) for g in grams]
-            for b in range(n_blocks):
-                vals = np.array([oe.solve_sums(t - g[b])[1] for t, g in zip(tot, grams)])
-                v0s = np.array([oe.solve_sums(t - g[b])[0] for t, g in zip(tot, grams)])
-                c2, c1, c0 = np.polyfit(offs, vals, 2)
-                x = -c1 / (2 * c2) if c2 > 0 else offs[int(np.argmin(vals))]
-                inside &= abs(x) <= half
-                out.append((np.array([lk[0] + x]), float(np.polyval(np.polyfit(offs, v0s, 2), x))))
-        else:
-            gpar = [oe.block_grams(np.exp(lk[0] + o) * omega2) for o in offs]
-            gperp = [oe.block_grams(np.exp(lk[-1] + o) * omega2) for o in offs]
-            pts = [(i, j) for i in range(5) for j in range(5)]
-            comb = {(i, j): np.where(perp[None, :, None, None], gperp[j], gpar[i]) for i, j in pts}
-            design = np.array([[1, offs[i], offs[j], offs[i] ** 2, offs[i] * offs[j], offs[j] ** 2] for i, j in pts])
-            for b in range(n_blocks):
-                vals = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[1] for ij in pts])
-                c = np.linalg.lstsq(design, vals, rcond=None)[0]
-                hess = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
-                try:
-                    x = -np.linalg.solve(hess, c[1:3])
-                except np.linalg.LinAlgError:
-                    x = np.zeros(2)
-                inside &= bool(np.all(np.abs(x) <= half))
-                v0s = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[0] for ij in pts])
-                cv = np.linalg.lstsq(design, v0s, rcond=None)[0]
-                v0b = float(cv @ np.array([1, x[0], x[1], x[0] ** 2, x[0] * x[1], x[1] ** 2]))
-                out.append((lk + x, v0b))
-        if inside:
-            break
-        half *= 4
-    return out
-
-
-def _minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
-    """Grid + Brent on log kappa (or coordinate-wise for the par/perp pair)."""
-    def one_d(f, a, b, n):
-        grid = np.linspace(a, b, n)
-        vals = np.array([f(x) for x in grid])
-        vals = np.where(np.isfinite(vals), vals, np.inf)
-        i = int(np.argmin(vals))
-        res = optimize.minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]), method="bounded",
-                                       options={"xatol": 1e-6})
-        return float(res.x), i in (0, n - 1)
-    if not separate:
-        x, edge = one_d(fun, lo, hi, n_grid) if start is None else one_d(fun, start[0] - 0.3, start[0] + 0.3, 7)
-        return np.array([x]), edge
-    x = np.array([0.5 * (lo + hi)] * 2) if start is None else np.array(start, float)
-    edge = False
-    for it in range(4):
-        for j in range(2):
-            def fj(v, j=j):
-                y = x.copy(); y[j] = v
-                return fun(y)
-            if start is None and it == 0:
-                x[j], e = one_d(fj, lo, hi, n_grid)
-            else:
-                x[j], e = one_d(fj, x[j] - 0.3, x[j] + 0.3, 7)
-            edge |= e
-    return x, edge
-
-
-# ----------------------------------------------------------------------------------------------
-# angle equation
-# ----------------------------------------------------------------------------------------------
-
-def _angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
-    """Predicted drift regressor of the angular increments, from the state at t only.
-
-    ``x_t,i = n_perp(theta_t,i) . [u_pred(t+1) - u(t)]_i``: the displacement increment the position
-    equation predicts over one frame from the state at ``t`` with the polarities held (exact in each
-    mode), so ``dtheta ~ x / l_a``. Only time-``t`` quantities enter, so the regressor does not
-    respond to the angular noise of the interval (the observed increment would: fast modes follow
-    the polarities within the frame). Returns x (T-1, N), the noise-variance factor v (T-1, N) (the
-    variance of x is ``v sigma_pos^2`` for white localization noise), and the increments y (T-1, N).
-    """
-    t_len, n = theta.shape
-    one_a = 1.0 - a
-    dq = -one_a * q + c + v0 * (one_a / lam) * p                   # (T, K)
-    du = (dq @ phi.T).reshape(t_len, n, 2)
-    npx, npy = -np.sin(theta), np.cos(theta)
-    x = npx * du[..., 0] + npy * du[..., 1]
-    b = (phi * one_a) @ phi.T                                      # (2N, 2N) = I - A
-    b2 = b @ b
-    bxx = np.diag(b2)[0::2]
-    byy = np.diag(b2)[1::2]
-    bxy = np.array([b2[2 * i, 2 * i + 1] for i in range(n)])
-    v = npx ** 2 * bxx + npy ** 2 * byy + 2 * npx * npy * bxy
-    y = np.angle(np.exp(1j * (theta[1:] - theta[:-1])))
-    ok = complete[:-1, None] & np.isfinite(y) & np.isfinite(theta[:-1])
-    x, v = x[:-1], v[:-1]
-    # terms of the sampling-interval correction of the noise (see _noise_time): n . (kappa M u) and
-    # n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp, m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2
-    r = c / np.where(one_a > 0, one_a, 1.0)
-    kmu = (((q - r) * lam) @ phi.T).reshape(t_len, n, 2)
-    nmu = (np.cos(theta) * kmu[..., 0] + np.sin(theta) * kmu[..., 1])[:-1]
-    dt = -np.log(a[0]) / lam[0]
-    h = lam * dt
-    m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
-    bm = (phi * m) @ phi.T
-    mxx, myy = np.diag(bm)[0::2], np.diag(bm)[1::2]
-    mxy = np.array([bm[2 * i, 2 * i + 1] for i in range(n)])
-    mm = (npx ** 2 * mxx + npy ** 2 * myy + 2 * npx * npy * mxy)[:-1]
-    z = lambda arr: np.where(ok, arr, 0.0)
-    return z(x), z(v), z(y), ok, z(nmu), z(mm)
-
-
-def _angle_block_stats(x, v, y, ok, blocks, n_blocks, nmu, mm):
-    """Block sums for the angular regression dtheta = beta x + noise (x from :func:`_angle_regressor`)."""
-    ok1 = ok[:-1] & ok[1:]
-    b = blocks[:-1]
-    out = {}
-    for name, val in (("n", ok.astype(float)), ("xx", x * x), ("xy", x * y), ("yy", y * y), ("v", v),
-                      ("nmu", nmu), ("mm", mm)):
-        out[name] = np.bincount(b, weights=val.sum(axis=1), minlength=n_blocks)
-    b1 = blocks[:-2]
-    # instrument: the regressor of the previous frame (its angle noise is independent of this increment's)
-    out["zy"] = np.bincount(blocks[1:-1], weights=(x[:-1] * y[1:] * ok1).sum(axis=1), minlength=n_blocks)
-    out["zx"] = np.bincount(blocks[1:-1], weights=(x[:-1] * x[1:] * ok1).sum(axis=1), minlength=n_blocks)
-    for name, val in (("n1", ok1.astype(float)), ("xx1", x[:-1] * x[1:] * ok1),
-                      ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
-        out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
-    return out
-
-
-def _angle_solve(s, sigma2, noise_on):
-    """beta, residual variance g0 and lag-1 autocovariance g1 from summed stats."""
-    n, n1 = s["n"], max(s["n1"], 1.0)
-    attenuation_ok = s["xx"] > 0
-    if noise_on and s["zx"] > 0:
-        # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
-        # instrumental variable = the previous frame's regressor
-        beta = s["zy"] / s["zx"]
-    else:
-        beta = s["xy"] / s["xx"] if s["xx"] > 0 else 0.0
-    g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
-    g1 = (s["yy1"] - beta * s["xy1"] + beta ** 2 * s["xx1"]) / n1
-    return beta, g0, g1, attenuation_ok
 
 
 # ----------------------------------------------------------------------------------------------
@@ -697,7 +366,7 @@ def _unit_names(units: str) -> dict:
 def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, network: SpringNetwork,
                     reference: np.ndarray | None = None, separate_stiffness: bool = False,
                     noise_correction: str = "auto", n_blocks: int = 20, units: str = "px",
-                    max_gap: int = MAX_GAP) -> DirectFit:
+                    max_gap: int = MAX_GAP, engine: str = "auto") -> DirectFit:
     """Direct estimate of ``v0, kappa, l_a, D_r`` (hence ``Pi``, ``D``) from lattice-frame arrays.
 
     Parameters
@@ -724,12 +393,19 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         Time blocks of the jackknife.
     units : {"px", "model"}
         Only names the units of the physical parameters.
+    max_gap : int
+        Gaps up to this many frames are bridged by interpolation for the position equation.
+    engine : {"auto", "numba", "numpy"}
+        Kernel of the Gram sums (``auto`` = numba; numpy is the reference).
 
     Returns
     -------
     DirectFit
     """
     t0 = _time.perf_counter()
+    if engine not in ("auto", "numba", "numpy"):
+        raise ParameterError(f"engine must be 'auto', 'numba' or 'numpy', got {engine!r}")
+    engine = "numba" if engine == "auto" else engine
     if noise_correction not in ("auto", "on", "off"):
         raise ParameterError(f"noise_correction must be 'auto', 'on' or 'off', got {noise_correction!r}")
     if not (np.isfinite(dt) and dt > 0):
@@ -757,7 +433,6 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                                 "from their neighbours for the position equation")
     # complete frames
     u_full = pos_c.reshape(t_len, 2 * n).copy()
-    p_full = np.column_stack([np.cos(th_c), np.sin(th_c)]).reshape(t_len, n, 2)
     p_full = np.stack([np.cos(th_c), np.sin(th_c)], axis=-1).reshape(t_len, 2 * n)
     if "_rebuild" in info:
         lost, lost_dof, keep_dof, gain = info["_rebuild"]
@@ -796,7 +471,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     u_disp = u_full - (ref_flat if ref_flat is not None else 0.0)
     q = np.where(complete[:, None], np.where(np.isfinite(u_disp), u_disp, 0.0) @ phi, 0.0)
     p = p_fill @ phi
-    oe = _OutputError(q, complete, p, omega2, kind_perp, dt, reference is not None, starts)
+    oe = _OutputError(q, complete, p, omega2, kind_perp, dt, reference is not None, starts, engine=engine)
     lo = math.log(1e-4 / (dt * omega2.max()))
     hi = math.log(50.0 / (dt * omega2.min()))
     fun = lambda x: oe.sse(x)
@@ -816,16 +491,15 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     theta_ok = np.isfinite(theta)
     th0 = np.where(theta_ok, theta, 0.0)
     valid_state = np.ones(t_len, bool)
-    ax, av, ay, aok, anmu, amm = _angle_regressor(q_model, p, th0, valid_state, phi, a, lam, v0, np.zeros_like(lam))
+    ax, ay, aok, anmu, amm = _angle_regressor(q_model, p, th0, valid_state, phi, a, lam, v0, np.zeros_like(lam))
     aok &= theta_ok[:-1] & theta_ok[1:]
     ax, ay, anmu, amm = (np.where(aok, arr, 0.0) for arr in (ax, ay, anmu, amm))
-    av = np.zeros_like(ax)
-    ang = _angle_block_stats(ax, av, ay, aok, blocks, n_blocks, anmu, amm)
+    ang = _angle_block_stats(ax, ay, aok, blocks, n_blocks, anmu, amm)
     angsum = {k: v.sum() for k, v in ang.items()}
     diag["angle_increments"] = int(angsum["n"])
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
 
-    beta0, g0_0, g1_0, _ = _angle_solve(angsum, 0.0, False)
+    beta0, g0_0, g1_0 = _angle_solve(angsum, False)
     ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
     if noise_correction == "auto":
         noise_on = bool(ang_noise_z > _NOISE_Z)
@@ -837,7 +511,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     def derive(lkk, v0_, angs):
         kappa = float(np.exp(lkk[0]))
         kappa_perp = float(np.exp(lkk[-1]))
-        beta, g0, g1, _ = _angle_solve(angs, 0.0, noise_on)
+        beta, g0, g1 = _angle_solve(angs, noise_on)
         two_dr_dt = g0 + 2 * g1 if noise_on else g0
         # sampling-interval correction: the angular noise of the interval moves the polarities, which
         # changes their drift within the same interval (directly, by n . kappa M u, and through the

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from hexbug_tracking.lattice import normal_modes
-from modelfit.fit_direct import _grams_numba, _grams_numpy, estimate_direct, fit_direct
+from modelfit._fit_kernels import _grams_numba, _grams_numpy
+from modelfit.fit_direct import estimate_direct, fit_direct
 
 from _fitdata import W, L, PX_PER_LA, add_localization_noise, euler_reference, network, simulated_tracks
 
@@ -187,3 +188,13 @@ def test_softer_transverse_springs_are_seen_by_the_separate_factor():
     factor = fit.physical["kappa_perp_factor"]
     assert factor.value == pytest.approx(expected, rel=0.02)
     assert fit.physical["kappa"].value == pytest.approx(1.0, rel=0.01)
+
+
+def test_numpy_engine_gives_the_same_fit():
+    table = simulated_tracks(0.3, 0.1, frames=600, save_every=20, seed=12)
+    a = fit_direct(table, width=W, length=L, engine="numba")
+    b = fit_direct(table, width=W, length=L, engine="numpy")
+    assert b.Pi.value == pytest.approx(a.Pi.value, rel=1e-9)
+    assert b.D.value == pytest.approx(a.D.value, rel=1e-9)
+    with pytest.raises(Exception, match="engine"):
+        fit_direct(table, width=W, length=L, engine="gpu")
