@@ -45,3 +45,17 @@ def test_dead_hexbugs_are_not_described_by_the_model(model_data):
     assert gof["model_describes_data"] is False
     assert gof["p_value"] < 0.01
     assert "DOES NOT DESCRIBE" in gof["verdict"]
+
+
+@pytest.mark.slow
+def test_bootstrap_interval_coverage_over_seeds():
+    """FIT.json's 95 % intervals (parametric bootstrap, budget 8) cover the truth in most of 20 seeds
+    (nominal 95 %: >= 16 of 20 has probability 98 % for a correct interval)."""
+    tables = simulated_tracks(0.3, 0.1, frames=3000, save_every=20, seed=515, replicas=20)
+    hits_pi = hits_d = 0
+    for i, t in enumerate(tables):
+        r = fit_tracks(t, width=W, length=L, budget=8, seed=i)
+        hits_pi += r.Pi.interval[0] <= 0.3 <= r.Pi.interval[1]
+        hits_d += r.D.interval[0] <= 0.1 <= r.D.interval[1]
+    print(f"bootstrap coverage over 20 seeds: Pi {hits_pi}/20, D {hits_d}/20")
+    assert hits_pi >= 16 and hits_d >= 16
