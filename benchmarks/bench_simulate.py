@@ -118,9 +118,10 @@ def accuracy(quick: bool = False) -> pd.DataFrame:
             err_u = float(np.max(np.abs(traj.u[-1] - ref.u[-1])))
             err_th = float(np.max(np.abs(np.angle(np.exp(1j * (traj.theta[-1] - ref.theta[-1]))))))
             rows.append({"quantity": "strong_u_D0", "integrator": integrator, "dt": dt, "error": err_u, "stderr": 0.0,
-                         "value": np.nan, "reference": np.nan, "seconds": sec})
+                         "value": np.nan, "reference": np.nan, "seconds": sec, "node_steps": steps * net.n_nodes})
             rows.append({"quantity": "strong_theta_D0", "integrator": integrator, "dt": dt, "error": err_th,
-                         "stderr": 0.0, "value": np.nan, "reference": np.nan, "seconds": sec})
+                         "stderr": 0.0, "value": np.nan, "reference": np.nan, "seconds": sec,
+                         "node_steps": steps * net.n_nodes})
     # weak errors at D = 1e-3
     t_total, replicas = (6_000.0, 2) if quick else (20_000.0, 4)
     weak_dts = [1e-2, 5e-2] if quick else [5e-3, 1e-2, 2e-2, 5e-2]
@@ -135,7 +136,9 @@ def accuracy(quick: bool = False) -> pd.DataFrame:
                 err = np.hypot(val.std(ddof=1) / np.sqrt(replicas), ref_err)
                 rows.append({"quantity": quantity, "integrator": integrator, "dt": dt,
                              "error": float(abs(val.mean() - ref_val)), "stderr": float(err),
-                             "value": float(val.mean()), "reference": float(ref_val), "seconds": sec})
+                             "value": float(val.mean()), "reference": float(ref_val), "seconds": sec,
+                             "node_steps": int(round(t_total / dt)) // int(round(1.0 / dt)) * int(round(1.0 / dt))
+                             * net.n_nodes * replicas})
             print(f"weak {integrator} dt={dt:g}: <M_perp^2> = {m2.mean():.4f} (ref {r_m2:.4f} +- {r_m2_err:.4f}), "
                   f"f_peak = {peaks.mean():.3e} (ref {r_pk:.3e} +- {r_pk_err:.1e}), {sec:.1f} s", flush=True)
     return pd.DataFrame(rows)

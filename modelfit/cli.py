@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "modelfit.commands.demo",
     "modelfit.commands.fit",
     "modelfit.commands.compare",
+    "modelfit.commands.bench",
 )
 
 
