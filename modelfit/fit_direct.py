@@ -110,7 +110,8 @@ class Estimate:
         his = "inf" if not math.isfinite(hi) else f"{hi:.4g}"
         if not self.identifiable:
             return f"not identifiable ({self.reason}); 95% interval [{self.interval[0]:.4g}, {his}]"
-        return f"{self.value:.4g} [{self.interval[0]:.4g}, {his}] {self.unit}".rstrip()
+        text = f"{self.value:.4g} [{self.interval[0]:.4g}, {his}] {self.unit}".rstrip()
+        return f"{text} ({self.reason})" if self.reason else text
 
 
 def _positive_estimate(value, se, *, unit="", name="", lower_floor=0.0, reason_if_bad=None):
