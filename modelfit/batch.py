@@ -146,7 +146,7 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
     with dask.config.set({"distributed.worker.daemon": False}):
         # no dashboard, and its HTTP server on a free port: other clusters may hold 8787
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR,
+                               silence_logs=logging.CRITICAL,  # no heartbeat noise when the cluster closes
                                scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"})
     return Client(cluster)
 

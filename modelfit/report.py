@@ -27,7 +27,7 @@ from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.tracks import atomic_write
 
 from . import theory
-from .sweep import Sweep, load_sweep, open_client, run_sweep
+from .sweep import Sweep, expand_tasks, load_sweep, open_client, run_sweep
 
 __all__ = ["FIGURES", "SWEEPS_DIR", "FULL_DURATION", "FULL_REPLICAS", "scale_sweep", "write_report",
            "crossing_point", "power_law_fit"]
@@ -163,7 +163,7 @@ def _fig2(res, outdir: Path) -> str:
         ax.axhline(1 / (2 * row["N"]), color="k", ls="--", lw=1)
         ax.set(yscale="log", ylabel=r"$\langle (a^n_k)^2 \rangle$", title="yellow: transverse, blue: longitudinal")
         rows.append({"D": row["D"], "regime": row["regime"], "rms M_perp": row["rms_M_perp"],
-                     "<|M_perp|>": row["mean_abs_M_perp"], "rms M_par": row["rms_M_par"], "<a_1^2>": row["a1_ms"],
+                     "<abs(M_perp)>": row["mean_abs_M_perp"], "rms M_par": row["rms_M_par"], "<a_1^2>": row["a1_ms"],
                      "reversals": int(row["n_reversals"]), "f_peak": row["peak_frequency"]})
     axes[-1, 0].set_xlabel("time (gamma/k)")
     axes[-1, 1].set_xlabel("mode index k")
@@ -385,7 +385,7 @@ def _fig6(res, outdir: Path) -> str:
     ax.plot(xx, [theory.normal_form(2 * (1 + d_lc) + x, d_lc).amplitude for x in xx], "k", label="normal form (theory.normal_form)")
     ax.plot(xx, [theory.paper_normal_form(2 * (1 + d_lc) + x, d_lc).amplitude for x in xx], "k:",
             label="paper eq:AmplitudeEquationR_cg1mode_main (2R)")
-    ax.axvline(np.sqrt(d_lc), color="0.5", ls="--", lw=1)
+    ax.axvline(np.sqrt(d_lc), color="0.5", ls="--", lw=1, label=r"$\Pi-\Pi_c = \Omega$ (validity of the expansion)")
     ax.legend(fontsize=7)
     ax.set(xlabel=r"$(\Pi-\Pi_c)/\omega_1^2$", ylabel="amplitude of m", title=f"(d) D = {d_lc:g}")
     ax = axes[1, 1]
@@ -413,11 +413,14 @@ def _describe(sweep: Sweep, result, wall: float) -> str:
     grid = "; ".join(f"{k} = " + ", ".join(_fmt(v) for v in vals) for k, vals in sweep.grid.items())
     structure = ", ".join(f"{k} = {v}" for k, v in sweep.structure.items())
     cpu = float(np.nansum(result.table.get("cpu_s", pd.Series(dtype=float))))
+    task_wall = float(np.nansum(result.table.get("wall_s", pd.Series(dtype=float))))
     return (f"- `{sweep.name}` ({sweep.model}; {structure}): {grid}; {sweep.replicas} replica(s), "
             f"dt = {sweep.run['dt']:g}, duration {sweep.run['duration']:g} after a transient of "
-            f"{sweep.run['transient']:g} (model time), {sweep.run['integrator']}; seed {sweep.seed}. "
-            f"{result.n_tasks} tasks ({result.n_failed} failed), CPU {cpu:.0f} s summed over tasks, "
-            f"this run {wall:.0f} s wall ({result.n_skipped} tasks reused).\n")
+            f"{sweep.run['transient']:g} (model time), "
+            f"{'RK4 (deterministic)' if sweep.model == 'cg_mode' else sweep.run['integrator']}; seed {sweep.seed}. "
+            f"{result.n_tasks} tasks ({result.n_failed} failed); cost: CPU {cpu:.0f} s and wall {task_wall:.0f} s "
+            f"summed over tasks (wall > CPU when the cores are shared); this invocation ran {result.n_run} tasks in "
+            f"{wall:.0f} s and reused {result.n_skipped}.\n")
 
 
 def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = False, scale: float | None = None,
@@ -452,8 +455,9 @@ def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = Fa
     factor = (FULL_DURATION if full else 1.0) * (1.0 if scale is None else float(scale))
     replicas = FULL_REPLICAS if full else 1
     serial = serial or workers == 0
-    client = None if serial else open_client(scheduler=scheduler, workers=workers)
+    client = None  # opened on the first sweep that has tasks left to run
     sections = {}
+    n_run = n_reused = 0
     start = time.perf_counter()
     try:
         for name in names:
@@ -461,9 +465,15 @@ def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = Fa
             for sweep_name in FIGURES[name]:
                 sweep = scale_sweep(load_sweep(Path(sweeps_dir) / f"{sweep_name}.toml"), duration=factor,
                                     replicas=replicas)
+                run_dir = outdir / "runs" / sweep_name
+                pending = [t for t in expand_tasks(sweep) if not (run_dir / "tasks" / f"{t.task_id}.parquet").exists()]
+                if pending and not serial and client is None:
+                    client = open_client(scheduler=scheduler, workers=workers)
                 t0 = time.perf_counter()
-                results[sweep_name] = run_sweep(sweep, outdir / "runs" / sweep_name, client=client, serial=serial,
+                results[sweep_name] = run_sweep(sweep, run_dir, client=client, serial=serial or client is None,
                                                 progress=progress)
+                n_run += results[sweep_name].n_run
+                n_reused += results[sweep_name].n_skipped
                 described.append(_describe(sweep, results[sweep_name], time.perf_counter() - t0))
             body = _DRAW[name](results, outdir)
             sections[name] = f"## {_TITLES[name]}\n\n" + "".join(described) + "\n" + body
@@ -476,11 +486,21 @@ def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = Fa
     where = "serially" if serial else (f"on {scheduler}" if scheduler else f"on a local cluster ({workers or os.cpu_count()} workers)")
     head = ("# Reproduction of the paper's transition figures\n\n"
             f"Produced by `hexbug report{' --full' if full else ''}{f' --scale {scale:g}' if scale else ''}` "
-            f"({where}; {time.perf_counter() - start:.0f} s wall for this run). Durations x {factor:g} and "
+            f"({where}; {time.perf_counter() - start:.0f} s wall for this invocation, which ran {n_run} tasks and reused "
+            f"{n_reused} finished ones). Durations x {factor:g} and "
             f"replicas x {replicas} relative to the bundled sweep files in `sweeps/`. Model units: time gamma/k, "
             "frequencies in cycles per unit time (k/gamma); omega_1^2 = 0.012713 for the W = 2, L = 12 ladder "
             "(prestretch 1.28). Raw tables: `runs/<sweep>/results.parquet` (one row per task) and "
-            "`runs/<sweep>/spectrum.parquet` etc.\n\n")
+            "`runs/<sweep>/spectrum.parquet` etc.\n\n"
+            "Definitions used below (the paper does not give them): the *half rise* of sqrt(<M_perp^2>) is "
+            "where it first crosses the midpoint between the random level 1/sqrt(2N) and its largest value on "
+            "the grid (linear interpolation); *f\\*_osc* is the peak frequency at Pi = Pi_c + 0.5 omega_1^2; a "
+            "peak is the largest interior maximum of the Welch spectrum standing at least 3x above the spectrum "
+            "below it (`hexbug_tracking.spectrum.find_peak`), with the sigma of a Gaussian fitted around it as "
+            "its width; the regime label is `hexbug_tracking.spectrum.regime_label`. Error bars are standard "
+            "errors over replicas. Shorter runs than the paper's mostly cost low-frequency resolution: at "
+            "D <= 1e-4 the oscillation period (~ 2 pi / (omega_1 sqrt(D)) > 5000) is comparable with the "
+            "Welch segment, and the weak-noise rail densities need runs much longer than 1/D to equilibrate.\n\n")
     path = outdir / "REPORT.md"
     atomic_write(path, lambda tmp: Path(tmp).write_text(head + "\n".join(sections[k] for k in FIGURES if k in sections)))
     return path

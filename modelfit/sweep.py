@@ -1,4 +1,4 @@
-"""Parameter sweeps and batches: the sweep file, its grid, seeds, and a resumable Dask task runner.
+"""Parameter sweeps and batches: the sweep file, its grid and seeds, run on the Dask runner of :mod:`modelfit.batch`.
 
 A *sweep file* (TOML) names a model, its structure, a grid of parameters, the number of replicas,
 the run settings and the sweep seed::
@@ -25,10 +25,20 @@ the run settings and the sweep seed::
     [output]
     spectrum = true
 
+Keys and defaults: ``[sweep]`` model, seed (required), replicas = 1, retries = 1, name, description;
+``[grid]`` exactly one of ``Pi``, ``Pi_over_omega2``, ``Pi_minus_Pic`` (= (Pi - Pi_c) / omega_1^2 with
+Pi_c = 2 (omega_1^2 + D)) and ``D``, plus model keys (``N`` for the ladder); ``[run]``
+:data:`RUN_DEFAULTS` (dt, duration and transient in model time; save_every in steps; integrator;
+engine); ``[output]`` :data:`OUTPUT_DEFAULTS` (``spectrum``: Welch spectrum of M_perp or m;
+``segment``: Welch segment in model time, 0 = automatic; ``modes``: mean squared polarity
+projections on all modes; ``density``, ``density_bins``: histogram of theta (rail);
+``timeseries``, ``timeseries_every``: thinned series; ``trajectory``: the whole thinned
+trajectory, only when asked). Every bad key or value raises :class:`ParameterError` naming it.
+
 Every (grid point, replica) is one *task*: it simulates and reduces the run to a row of observables
 plus small named curves (spectra, densities, thinned time series); whole trajectories never travel.
 The task seed is drawn from a :class:`numpy.random.SeedSequence` keyed by the sweep seed, a hash of
-the task's physical parameters and its replica number, so a result does not depend on the order in
+the task's parameters as written in the file (model, structure, grid point) and its replica number, so a result does not depend on the order in
 which tasks run or on where they run: serial, a :class:`~dask.distributed.LocalCluster` or an
 existing cluster give bit-identical tables.
 
