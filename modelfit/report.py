@@ -6,11 +6,14 @@ measured numbers beside the paper's, the parameters, replicas and cost of every 
 results are kept in ``OUTDIR/runs/<sweep>/``, so a rerun only draws the figures again (and an
 interrupted report resumes where it stopped).
 
-Sizes: the bundled files are the default report (about 12 CPU-minutes of simulation, i.e. well
-under 30 minutes on 2 free cores); ``scale`` multiplies every run duration (the Welch segments are
-kept, capped at half the run); ``full=True`` runs :data:`FULL_DURATION` times longer with
-:data:`FULL_REPLICAS` times the replicas (the paper does not state its run lengths; these bring
-the statistical errors of ``sqrt(<M_perp^2>)`` under about 1 %).
+Sizes: the bundled files are the default report, about 24 CPU-minutes of simulation (416 tasks;
+measured: 12.4 CPU-minutes at ``scale=0.5``, which took 31 minutes of wall time on 2 cores shared
+with a load of ~10), i.e. about 12 minutes on 2 free cores; ``scale`` multiplies every run
+duration (transients and Welch segments are kept, segments capped at half the run); ``full=True``
+runs :data:`FULL_DURATION` times longer with :data:`FULL_REPLICAS` times the replicas, ~20x the
+cost (~8 CPU-hours: use a cluster). The paper does not state its run lengths.
+The kept spectra are full Welch spectra (up to the Nyquist frequency): ``OUTDIR/runs`` takes
+~300 MB for the default report.
 """
 
 from __future__ import annotations
