@@ -412,6 +412,23 @@ _TITLES = {"fig2": "Fig. 2 -- noise-induced oscillation of the ladder",
            "fig6": "Fig. 6 -- coarse-grained Hopf bifurcation"}
 
 
+def _software_version() -> str:
+    """Package version and, in a git checkout, the commit (``+dirty`` when the code differs from it)."""
+    import subprocess
+
+    from hexbug_tracking import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                                timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "modelfit", "hexbug_tracking"], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return __version__
+    return f"{__version__}, git {commit}{'+dirty' if dirty else ''}"
+
+
 def _describe(sweep: Sweep, result, wall: float) -> str:
     grid = "; ".join(f"{k} = " + ", ".join(_fmt(v) for v in vals) for k, vals in sweep.grid.items())
     structure = ", ".join(f"{k} = {v}" for k, v in sweep.structure.items())
@@ -490,7 +507,7 @@ def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = Fa
     head = ("# Reproduction of the paper's transition figures\n\n"
             f"Produced by `hexbug report{' --full' if full else ''}{f' --scale {scale:g}' if scale else ''}` "
             f"({where}; {time.perf_counter() - start:.0f} s wall for this invocation, which ran {n_run} tasks and reused "
-            f"{n_reused} finished ones). Durations x {factor:g} and "
+            f"{n_reused} finished ones; software {_software_version()}). Durations x {factor:g} and "
             f"replicas x {replicas} relative to the bundled sweep files in `sweeps/`. Model units: time gamma/k, "
             "frequencies in cycles per unit time (k/gamma); omega_1^2 = 0.012713 for the W = 2, L = 12 ladder "
             "(prestretch 1.28). Raw tables: `runs/<sweep>/results.parquet` (one row per task) and "

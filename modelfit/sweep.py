@@ -30,7 +30,8 @@ Keys and defaults: ``[sweep]`` model, seed (required), replicas = 1, retries = 1
 Pi_c = 2 (omega_1^2 + D)) and ``D``, plus model keys (``N`` for the ladder); ``[run]``
 :data:`RUN_DEFAULTS` (dt, duration and transient in model time; save_every in steps; integrator;
 engine); ``[output]`` :data:`OUTPUT_DEFAULTS` (``spectrum``: Welch spectrum of M_perp or m;
-``segment``: Welch segment in model time, 0 = automatic; ``modes``: mean squared polarity
+``segment``: Welch segment in model time, 0 = automatic; ``spectrum_fmax``: keep the stored
+spectrum up to this frequency only, 0 = all (the peak is found on the whole spectrum); ``modes``: mean squared polarity
 projections on all modes; ``density``, ``density_bins``: histogram of theta (rail);
 ``timeseries``, ``timeseries_every``: thinned series; ``trajectory``: the whole thinned
 trajectory, only when asked). Every bad key or value raises :class:`ParameterError` naming it.
@@ -80,7 +81,7 @@ __all__ = ["ModelSpec", "MODELS", "register_model", "Sweep", "Task", "SweepResul
 RUN_DEFAULTS = {"dt": 1e-2, "duration": 1000.0, "transient": 0.0, "save_every": 10, "integrator": "euler",
                 "engine": "auto"}
 #: Defaults of the ``[output]`` table: which curves a task ships back besides its observables.
-OUTPUT_DEFAULTS = {"spectrum": True, "segment": 0.0, "modes": False, "density": False, "density_bins": 90,
+OUTPUT_DEFAULTS = {"spectrum": True, "segment": 0.0, "spectrum_fmax": 0.0, "modes": False, "density": False, "density_bins": 90,
                    "timeseries": False, "timeseries_every": 1, "trajectory": False}
 _SECTIONS = ("sweep", "structure", "grid", "run", "output")
 _SWEEP_KEYS = ("model", "seed", "replicas", "name", "description", "retries")
@@ -339,7 +340,7 @@ def parse_sweep(data: dict, *, source: str = "<string>") -> Sweep:
             if not isinstance(value, bool):
                 raise _err(source, f"output.{key}", f"expected true or false, got {value!r}")
         else:
-            value = _number(source, f"output.{key}", value, minimum=0 if key == "segment" else 1,
+            value = _number(source, f"output.{key}", value, minimum=0 if key in ("segment", "spectrum_fmax") else 1,
                             integer=isinstance(default, int))
         output[key] = value
     if output["segment"] > run["duration"]:
@@ -405,6 +406,11 @@ def task_seed(sweep_seed: int, params: dict, replica: int) -> int:
 def _chunks(text: str, size: int):
     return [text[i:i + size] for i in range(0, len(text), size)]
 
+def _non_default(settings: dict, defaults: dict) -> dict:
+    """The settings that differ from their defaults: a new option, or a default written out, keeps task ids."""
+    return {k: v for k, v in settings.items() if k not in defaults or v != defaults[k]}
+
+
 def expand_tasks(sweep: Sweep) -> list[Task]:
     """All tasks of a sweep: grid points (in file order, last key fastest) x replicas."""
     spec = _models()[sweep.model]
@@ -416,8 +422,9 @@ def expand_tasks(sweep: Sweep) -> list[Task]:
         given = {"model": sweep.model, "structure": sweep.structure, "point": point}
         for replica in range(sweep.replicas):
             seed = task_seed(sweep.seed, given, replica)
-            task_id = _digest({**given, "replica": replica, "seed": seed, "run": sweep.run,
-                               "output": sweep.output})[:16]
+            task_id = _digest({**given, "replica": replica, "seed": seed,
+                               "run": _non_default(sweep.run, RUN_DEFAULTS),
+                               "output": _non_default(sweep.output, OUTPUT_DEFAULTS)})[:16]
             params = {"model": sweep.model, **physical, "replica": replica}
             tasks.append(Task(task_id=task_id, index=len(tasks), params=params, seed=seed, func=spec.task,
                               kwargs={"run": sweep.run, "output": sweep.output}))

@@ -74,6 +74,14 @@ def spectrum_observables(x, *, sample_dt: float, segment: float = 0.0, prefix: s
     return obs, {"frequency": psd.frequency, "psd": psd.psd}
 
 
+def _truncate(spec: dict, fmax: float) -> dict:
+    """The spectrum up to ``fmax`` (all of it when ``fmax`` is 0)."""
+    if not fmax:
+        return spec
+    keep = spec["frequency"] <= fmax
+    return {k: np.asarray(v)[keep] for k, v in spec.items()}
+
+
 def _steps(run) -> tuple[int, int]:
     dt = run["dt"]
     n_transient = int(round(run["transient"] / dt))
@@ -166,7 +174,7 @@ def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     spec_obs, spec = spectrum_observables(m_perp, sample_dt=sample_dt, segment=output["segment"])
     obs.update(spec_obs)
     if output["spectrum"]:
-        curves["spectrum"] = spec
+        curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
     from hexbug_tracking.spectrum import find_peak
 
     peak = find_peak(spec["frequency"], spec["psd"])
@@ -217,7 +225,7 @@ def rail_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     obs.update(spec_obs)
     curves = {}
     if output["spectrum"]:
-        curves["spectrum"] = spec
+        curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
     if output["density"]:
         wrapped = np.angle(np.exp(1j * theta))
         counts, edges = np.histogram(wrapped, bins=output["density_bins"], range=(-np.pi, np.pi))
@@ -266,7 +274,7 @@ def cg_mode_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
         if output["spectrum"]:
             spec_obs, spec = spectrum_observables(m, sample_dt=run["dt"] * run["save_every"], segment=output["segment"])
             obs.update(spec_obs)
-            curves["spectrum"] = spec
+            curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
         if output["timeseries"]:
             every = output["timeseries_every"]
             curves["timeseries"] = {"t": t[::every], "u": u[::every], "m": m[::every]}

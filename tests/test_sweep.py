@@ -457,3 +457,23 @@ def test_report_on_shrunken_rail_and_coarse_grained_sweeps(tmp_path):
     assert ratio == pytest.approx(1.0, abs=0.1)
     with pytest.raises(ParameterError, match=r"unknown figure 'fig9'"):
         write_report(tmp_path / "r2", only=["fig9"], serial=True, sweeps_dir=tmp_path)
+
+
+def test_defaults_written_out_keep_task_ids_and_fmax_only_trims_the_stored_spectrum(tmp_path):
+    base = tomllib.loads(SMOKE.read_text())
+    explicit = {**base, "output": {**base["output"], "segment": 0.0, "density": False},
+                "run": {**base["run"], "integrator": "euler"}}
+    ids = [t.task_id for t in sw.expand_tasks(sw.parse_sweep(base))]
+    assert ids == [t.task_id for t in sw.expand_tasks(sw.parse_sweep(explicit))]
+    base["grid"]["Pi_over_omega2"] = [4.17]
+    base["sweep"]["replicas"] = 1
+    full = sw.run_sweep(sw.parse_sweep(base), tmp_path / "full", serial=True)
+    base["output"]["spectrum_fmax"] = 0.01
+    trimmed = sw.run_sweep(sw.parse_sweep(base), tmp_path / "trimmed", serial=True)
+    assert trimmed.table["task_id"].iloc[0] != full.table["task_id"].iloc[0]
+    assert trimmed.table["seed"].iloc[0] == full.table["seed"].iloc[0]  # same physics, same seed
+    cols = ["rms_M_perp", "a1_ms", "peak_frequency", "peak_width", "regime"]
+    pd.testing.assert_frame_equal(trimmed.table[cols], full.table[cols], check_exact=True)
+    spec_full, spec_trim = full.curves["spectrum"], trimmed.curves["spectrum"]
+    assert spec_trim["frequency"].max() <= 0.01 < spec_full["frequency"].max()
+    np.testing.assert_array_equal(spec_trim["psd"], spec_full["psd"][spec_full["frequency"] <= 0.01])
