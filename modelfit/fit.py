@@ -23,7 +23,7 @@ from hexbug_tracking.lattice import Ladder, normal_modes
 from .fit_direct import DirectFit, Estimate, fit_direct
 from .fit_indirect import IndirectFit, indirect_fit
 
-__all__ = ["FitResult", "fit_tracks", "fit_document", "format_fit"]
+__all__ = ["FitResult", "fit_tracks", "fit_document", "format_fit", "write_fit_json"]
 
 
 @dataclass
@@ -166,11 +166,10 @@ def format_fit(result: FitResult) -> str:
 
 def write_fit_json(result: FitResult, path) -> None:
     """Write FIT.json atomically."""
-    from hexbug_tracking.tracks import atomic_write
     from pathlib import Path
+
+    from hexbug_tracking.tracks import atomic_write
 
     doc = fit_document(result)
     atomic_write(path, lambda tmp: Path(tmp).write_text(json.dumps(doc, indent=1, allow_nan=False)))
 
-
-__all__.append("write_fit_json")
