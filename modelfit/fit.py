@@ -128,6 +128,9 @@ def fit_document(result: FitResult) -> dict:
                    "omega1_squared": w1},
         "theory": {"Pi_c": pi_c, "Pi_over_Pi_c": (pi.value / pi_c) if (pi_c and pi.value) else None,
                    "onset_angular_frequency_model": math.sqrt(w1 * dd.value) if dd.value else None,
+                   "onset_frequency": (math.sqrt(w1 * dd.value) * d.physical["kappa"].value / (2 * math.pi)
+                                       if dd.value and d.physical["kappa"] else None),
+                   "onset_frequency_unit": f"cycles per {d.units.get('time', 's')}",
                    "note": "Pi_c = 2 (omega_1^2 + D), onset Omega = omega_1 sqrt(D) (coarse-grained model, model units)"},
         "goodness_of_fit": {k: v for k, v in ind.goodness_of_fit.items() if k != "replica_statistics"},
         "observables": ind.observables,
