@@ -295,6 +295,9 @@ def indirect_fit(table: pd.DataFrame, *, width: int, length: int, prestretch: fl
 
     arrays = tracks_to_arrays(table, width=width, length=length)
     network = Ladder(width, length, prestretch)
+    if "kappa_perp_factor" in direct.physical:
+        direct.diagnostics.setdefault("warnings", []).append(
+            "the replicas of step 2 use the ideal ladder (transverse stiffness factor 1), not the fitted factor")
     pi0, d0 = direct.Pi.value, direct.D.value
     tables, sim_info = simulate_like(arrays, direct, pi=pi0, noise=d0, n_replicas=budget, seed=seed,
                                      network=network, engine=engine,
