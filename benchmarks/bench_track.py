@@ -87,9 +87,12 @@ def decode_fps(path):
 def hexbug_run(path, n, **kw):
     from hexbug_tracking.track import track_video
 
-    t0 = time.perf_counter()
-    track_video(path, width=2, length=12, last=0, progress=False, **kw)
-    t_init = time.perf_counter() - t0
+    track_video(path, width=2, length=12, last=0, progress=False, **kw)  # warm-up (compiled kernels)
+    t_init = np.inf
+    for _ in range(REPEATS):  # the one-off cost: open, first-frame ring search, lattice, one frame
+        t0 = time.perf_counter()
+        track_video(path, width=2, length=12, last=0, progress=False, **kw)
+        t_init = min(t_init, time.perf_counter() - t0)
     t_all = np.inf
     for _ in range(REPEATS):
         t0 = time.perf_counter()
