@@ -195,6 +195,195 @@ def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, p
             _save(u, c, s, out_u, out_theta, frame)
 
 
+#: Largest |angle increment| turned by the Taylor polynomials of :func:`_rotate_small`; the
+#: truncation errors there (|d|^9 / 9! for sin, |d|^10 / 10! for cos) are below 6e-18.
+TAYLOR_MAX = 0.05
+#: Diagonal (DIA) storage is used when it holds at most this many entries per stored nonzero.
+_DIA_FILL_MAX = 3.0
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _rotate_small(c, s, d):
+    """Turn (c, s) by d, |d| <= TAYLOR_MAX: sin and cos - 1 by their Taylor polynomials, renormalised."""
+    d2 = d * d
+    sn = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0))))
+    cm = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))  # cos d - 1
+    c2 = c + (c * cm - s * sn)
+    s2 = s + (s * cm + c * sn)
+    f = 1.5 - 0.5 * (c2 * c2 + s2 * s2)
+    return c2 * f, s2 * f
+
+
+#: The node count of the diagonal-storage kernel is padded up to a multiple of this with inert nodes
+#: (no force, no noise, fixed n), so that its vector loops have no scalar remainder.
+_CHUNK = 8
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _save_flat(up, pad, c, s, out_u, out_theta, frame, stride):
+    for i in range(out_theta.shape[1]):
+        out_u[frame, i, 0] = up[pad + i]
+        out_u[frame, i, 1] = up[stride + pad + i]
+        th = np.arctan2(s[i], c[i])
+        if th <= -np.pi:
+            th = np.pi
+        out_theta[frame, i] = th
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _dia_force(up, m, stride, pad, dst, src, off, dia, f):
+    """f = M u, M in diagonal storage: f[a m + i] += dia[k m + i] u[b stride + pad + off + i] (flat arrays)."""
+    mu = np.uint64(m)
+    for i in range(np.uint64(2) * mu):
+        f[i] = 0.0
+    for k in range(dst.size):
+        # unsigned offsets: numba then adds no negative-index wraparound, and LLVM vectorises
+        fo = np.uint64(dst[k] * m)
+        uo = np.uint64(src[k] * stride + pad + off[k])
+        do = np.uint64(k * m)
+        for i in range(mu):
+            f[fo + i] += dia[do + i] * up[uo + i]
+
+
+@numba.njit(cache=True, inline="always", error_model="numpy")
+def _rotate_all(c, s, d, m):
+    """Turn every (c[i], s[i]) by d[i] in place: Taylor when all |d| are small (vectorised), else per node."""
+    big = 0
+    for i in range(m):
+        big += abs(d[i]) > TAYLOR_MAX
+    if big == 0:
+        for i in range(m):
+            c[i], s[i] = _rotate_small(c[i], s[i], d[i])
+    else:
+        for i in range(m):
+            if abs(d[i]) > TAYLOR_MAX:
+                c[i], s[i] = _rotate(c[i], s[i], d[i])
+            else:
+                c[i], s[i] = _rotate_small(c[i], s[i], d[i])
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath={"contract"})
+def _run_dia(u, c0, s0, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng, heun, pad, dst,
+             src, off, dia, mob):
+    """Euler or Heun with harmonic forces, M in diagonal storage, x and y of all nodes in separate rows.
+
+    Flat 1-D work arrays, no views in the loop; ``dia`` (K * m,) and ``mob`` (m,) are padded to
+    ``m``, a multiple of ``_CHUNK`` nodes, with zeros. Every inner loop runs over the nodes with unit
+    stride (vectorised by LLVM). The noise is drawn first, node by node, exactly as the other engines
+    draw it. Only floating-point contraction (FMA) is allowed, which changes results by rounding.
+    """
+    n = c0.size
+    m = mob.size
+    stride = m + 2 * pad
+    up = np.zeros(2 * stride)
+    c = np.ones(m)
+    s = np.zeros(m)
+    for i in range(n):
+        up[pad + i] = u[2 * i]
+        up[stride + pad + i] = u[2 * i + 1]
+        c[i] = c0[i]
+        s[i] = s0[i]
+    f = np.empty(2 * m)
+    z = np.zeros(m)
+    d = np.empty(m)
+    ut = np.zeros(2 * stride)
+    ct = np.empty(m)
+    st = np.empty(m)
+    v0 = np.empty(2 * m)
+    w0 = np.empty(m)
+    noisy = sigma > 0.0
+    half = 0.5 * dt
+    mu = np.uint64(m)  # unsigned indices below: no wraparound code, vectorised loops
+    xo = np.uint64(pad)
+    yo = np.uint64(stride + pad)
+    frame = out_start
+    next_save = save_every
+    for step in range(1, n_steps + 1):
+        if noisy:
+            for i in range(n):
+                z[i] = sigma * rng.standard_normal()
+        _dia_force(up, m, stride, pad, dst, src, off, dia, f)
+        if not heun:
+            for i in range(mu):
+                ci = c[i]
+                si = s[i]
+                vx = (pi * ci - f[i]) * mob[i]
+                vy = (pi * si - f[mu + i]) * mob[i]
+                up[xo + i] += dt * vx
+                up[yo + i] += dt * vy
+                d[i] = dt * (ci * vy - si * vx) + z[i]
+            _rotate_all(c, s, d, m)
+        else:
+            for i in range(mu):
+                ci = c[i]
+                si = s[i]
+                vx = (pi * ci - f[i]) * mob[i]
+                vy = (pi * si - f[mu + i]) * mob[i]
+                v0[i] = vx
+                v0[mu + i] = vy
+                ut[xo + i] = up[xo + i] + dt * vx
+                ut[yo + i] = up[yo + i] + dt * vy
+                w = ci * vy - si * vx
+                w0[i] = w
+                d[i] = dt * w + z[i]
+                ct[i] = ci
+                st[i] = si
+            _rotate_all(ct, st, d, m)
+            _dia_force(ut, m, stride, pad, dst, src, off, dia, f)
+            for i in range(mu):
+                ci = ct[i]
+                si = st[i]
+                vx = (pi * ci - f[i]) * mob[i]
+                vy = (pi * si - f[mu + i]) * mob[i]
+                w1 = ci * vy - si * vx
+                up[xo + i] += half * (v0[i] + vx)
+                up[yo + i] += half * (v0[mu + i] + vy)
+                d[i] = half * (w0[i] + w1) + z[i]
+            _rotate_all(c, s, d, m)
+        if step == next_save:
+            next_save += save_every
+            frame += 1
+            _save_flat(up, pad, c, s, out_u, out_theta, frame, stride)
+    for i in range(n):
+        u[2 * i] = up[pad + i]
+        u[2 * i + 1] = up[stride + pad + i]
+        c0[i] = c[i]
+        s0[i] = s[i]
+
+
+def _dia_arrays(forces):
+    """Diagonal storage of M on the split layout (x row, y row), or None when it would be too sparse.
+
+    Returns ``(pad, dst, src, off, dia)``: diagonal ``k`` adds ``dia[k, i] * u_src[i + off[k]]`` to
+    ``f_dst[i]`` (``src``, ``dst`` 0 for x, 1 for y); ``pad = max |off|`` zeros sit on both sides of u.
+    Cached in ``forces``.
+    """
+    if "_dia" in forces:
+        return forces["_dia"]
+    indptr, indices, data = forces["indptr"], forces["indices"], forces["data"]
+    n = forces["mobile"].size
+    rows = np.repeat(np.arange(2 * n), np.diff(indptr))
+    keep = data != 0.0
+    rows, cols, vals = rows[keep], indices[keep], data[keep]
+    a, i = rows % 2, rows // 2
+    b, j = cols % 2, cols // 2
+    keys = np.stack([a, b, j - i], axis=1)
+    uniq, which = np.unique(keys, axis=0, return_inverse=True) if len(keys) else (np.zeros((0, 3), np.int64), None)
+    result = None
+    if len(keys) == 0 or len(uniq) * n <= _DIA_FILL_MAX * len(vals):
+        dia = np.zeros((len(uniq), -(-n // _CHUNK) * _CHUNK))
+        if len(keys):
+            np.add.at(dia, (np.ravel(which), i), vals)
+        off = np.ascontiguousarray(uniq[:, 2], dtype=np.int64)
+        pad = int(np.max(np.abs(off))) if len(off) else 0
+        result = (pad, np.ascontiguousarray(uniq[:, 0], dtype=np.int64), np.ascontiguousarray(uniq[:, 1], dtype=np.int64),
+                  off, dia)
+        forces["_mob"] = mob = np.zeros(dia.shape[1])
+        mob[:n] = forces["mobile"]
+    forces["_dia"] = result
+    return result
+
+
 def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, rng, heun, forces):
     """Advance the state ``u`` (2N,) and ``n`` (N, 2) in place by ``n_steps`` steps (numba engine).
 
@@ -219,6 +408,15 @@ def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi,
     """
     c = np.ascontiguousarray(n[:, 0])
     s = np.ascontiguousarray(n[:, 1])
+    dia = _dia_arrays(forces) if forces["kind"] == FORCE_HARMONIC else None
+    if dia is not None:
+        pad, dst, src, off, data = dia
+        mob = forces["_mob"]
+        _run_dia(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt), float(pi),
+                 float(sigma), rng, bool(heun), pad, dst, src, off, data.ravel(), mob)
+        n[:, 0] = c
+        n[:, 1] = s
+        return
     if not heun and forces["kind"] == FORCE_HARMONIC:
         _euler_harmonic(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt),
                         float(pi), float(sigma), rng, forces["indptr"], forces["indices"], forces["data"],
