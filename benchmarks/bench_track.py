@@ -163,7 +163,7 @@ def knobs(path, pos, theta, n_frames):
         frames = [f for _, f in src.frames(0, n_frames - 1)]
     rows = []
 
-    def run(label, knob, value, frames_, scale=1.0, n_angles=128, iterations=2, search_px=0.0):
+    def run(label, knob, value, frames_, scale=1.0, n_angles=128, iterations=1, search_px=0.0):
         found = find_rings(frames_[0], n_expected=24)
         model = replace(found.attrs["model"], search_px=search_px)
         fit = assign_lattice(found[["x", "y"]].to_numpy(), 2, 12)
@@ -290,7 +290,7 @@ def _plot(knob, speed, path, quick):
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("hexbug track: accuracy vs time of its knobs (defaults: n_angles=128, iterations=2, search_px=0, "
+    fig.suptitle("hexbug track: accuracy vs time of its knobs (defaults: n_angles=128, iterations=1, search_px=0, "
                  "no downscale)" + (" [quick]" if quick else ""), fontsize=9)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))

@@ -152,7 +152,7 @@ def summarize(table: pd.DataFrame, *, elapsed: float | None = None) -> dict:
 def track_video(source, *, width: int, length: int, ring_radius_px: float | None = None, contrast: str = "auto",
                 roi=None, marker_color=None, first: int = 0, last: int | None = None, chunk: int = DEFAULT_CHUNK,
                 resume_dir=None, progress: bool = True, fps: float | None = None, n_angles: int = N_ANGLES,
-                iterations: int = 2, engine: str = "auto") -> pd.DataFrame:
+                iterations: int = 1, engine: str = "auto") -> pd.DataFrame:
     """Track the rings and Hexbugs of a video of a W x L active ladder.
 
     Parameters
@@ -180,7 +180,9 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     fps : float, optional
         Frame rate (frames per second) overriding the container's (an image folder says 30).
     n_angles, iterations : int
-        Rays per ring and ray-casting passes per frame (accuracy vs time, see benchmarks/).
+        Rays per ring and most ray-casting passes per frame (accuracy vs time, see
+        ``benchmarks/results/track_knobs.png``: a second pass did not change the accuracy there, the
+        first frame always gets several).
     engine : {"auto", "numpy", "numba"}
 
     Returns
