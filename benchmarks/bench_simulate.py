@@ -14,12 +14,22 @@ Run ``python benchmarks/bench_simulate.py [--quick] [--outdir DIR]`` (default
   each estimate from the spread over replicas), each with its cost.
 
 Costs are CPU seconds of this process (``time.process_time``), not wall time: the machine may be
-shared, and a single-threaded kernel costs its own CPU time.
+shared, and a single-threaded kernel costs its own CPU time. Speeds are the minimum over repeats,
+numba and numpy alternating in one run; the load average is recorded with them. The numpy
+reference is the plain one (dense ``M @ u`` and ``rng.standard_normal(N)`` every step) with a
+single-threaded BLAS (set here before numpy is imported).
 
 Parameters: Pi / omega_1^2 = 4.17 (the paper's Fig. 2), model units.
 """
 
 from __future__ import annotations
+
+import os
+
+# The numpy reference runs single-threaded like the numba kernel: a multi-threaded BLAS gemv would
+# add the CPU time of its (spinning) helper threads. Only effective when numpy is not yet imported.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import argparse
 import time
@@ -50,8 +60,13 @@ def _timed(fn):
     return out, time.process_time() - t0
 
 
-def speed(quick: bool = False) -> pd.DataFrame:
-    """ns per node-step of both engines for the benchmark cases (compile time excluded)."""
+def speed(quick: bool = False, repeats: int = 3) -> pd.DataFrame:
+    """ns per node-step of both engines for the benchmark cases (compile time excluded).
+
+    Both engines run side by side in this one process, alternating, ``repeats`` times each; the
+    minimum CPU time of the repeats is kept (the least disturbed by other processes on a shared
+    machine). The 1-minute load average before and after each case is recorded.
+    """
     cases = [  # name, W, L, replicas, numba steps, numpy steps, numpy replicas measured
         ("W2xL12 single", 2, 12, None, 200_000 if quick else 2_000_000, 5_000 if quick else 20_000, None),
         ("W5xL30 single", 5, 30, None, 20_000 if quick else 200_000, 500 if quick else 2_000, None),
@@ -65,18 +80,26 @@ def speed(quick: bool = False) -> pd.DataFrame:
         for integrator in ("euler", "heun"):
             kw = dict(pi=PI, noise=1e-3, seed=0, integrator=integrator)
             simulate_ladder(net, n_steps=10, replicas=reps, **kw)  # compile
-            _, sec = _timed(lambda: simulate_ladder(net, n_steps=steps_fast, save_every=steps_fast // 10,
-                                                    replicas=reps, **kw))
+            load_before = os.getloadavg()[0]
+            sec = sec_ref = np.inf
+            for _ in range(repeats):
+                _, s = _timed(lambda: simulate_ladder(net, n_steps=steps_fast, save_every=steps_fast // 10,
+                                                      replicas=reps, **kw))
+                sec = min(sec, s)
+                _, s = _timed(lambda: simulate_ladder(net, n_steps=steps_ref, save_every=steps_ref // 10,
+                                                      replicas=reps_ref if reps else None, engine="numpy", **kw))
+                sec_ref = min(sec_ref, s)
+            load_after = os.getloadavg()[0]
             fast = sec / (steps_fast * n * (reps or 1)) * 1e9
-            _, sec_ref = _timed(lambda: simulate_ladder(net, n_steps=steps_ref, save_every=steps_ref // 10,
-                                                        replicas=reps_ref if reps else None, engine="numpy", **kw))
             ref = sec_ref / (steps_ref * n * (reps_ref or 1)) * 1e9
             rows.append({"case": name, "integrator": integrator, "N": n, "replicas": reps or 1,
                          "numba_steps": steps_fast, "numba_seconds": sec, "numba_ns_per_node_step": fast,
                          "numpy_steps": steps_ref, "numpy_replicas_measured": reps_ref or 1,
-                         "numpy_seconds": sec_ref, "numpy_ns_per_node_step": ref, "speedup": ref / fast})
-            print(f"{name:22s} {integrator:5s} numba {fast:8.1f} ns/node-step   numpy {ref:9.1f}   x{ref / fast:6.0f}",
-                  flush=True)
+                         "numpy_seconds": sec_ref, "numpy_ns_per_node_step": ref, "speedup": ref / fast,
+                         "repeats": repeats, "load_before": load_before, "load_after": load_after,
+                         "cpus": os.cpu_count(), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS")})
+            print(f"{name:22s} {integrator:5s} numba {fast:8.2f} ns/node-step   numpy {ref:9.1f}   x{ref / fast:6.0f}"
+                  f"   (load {load_before:.1f} -> {load_after:.1f} on {os.cpu_count()} CPUs)", flush=True)
     return pd.DataFrame(rows)
 
 
@@ -150,14 +173,19 @@ def _plot_speed(table, path):
     fig, ax = plt.subplots(figsize=(7, 3.8))
     sub = table[table.integrator == "euler"]
     x = np.arange(len(sub))
-    ax.bar(x - 0.2, sub.numba_ns_per_node_step, 0.4, label="numba (CSR)")
+    ax.bar(x - 0.2, sub.numba_ns_per_node_step, 0.4, label="numba (diagonal storage)")
     ax.bar(x + 0.2, sub.numpy_ns_per_node_step, 0.4, label="numpy (dense M @ u)")
     ax.set_yscale("log")
     ax.set_xticks(x, [f"{c}\nN={n}" for c, n in zip(sub.case, sub.N)], fontsize=8)
     ax.set_ylabel("CPU ns per node-step (Euler, D = 1e-3)")
+    ax.set_title(f"min of {int(sub.repeats.iloc[0])} side-by-side repeats; load average "
+                 f"{sub.load_before.min():.1f}-{sub.load_after.max():.1f} on {int(sub.cpus.iloc[0])} CPUs", fontsize=8)
     ax.axhline(10, color="k", ls=":", lw=1, label="target 10 ns")
-    for xi, s in zip(x, sub.speedup):
-        ax.text(xi, sub.numba_ns_per_node_step.max() * 1.5, f"x{s:.0f}", ha="center", fontsize=8)
+    for xi, s, v in zip(x, sub.speedup, sub.numpy_ns_per_node_step):
+        ax.text(xi + 0.2, v * 1.15, f"x{s:.0f}", ha="center", fontsize=8)
+    for xi, v in zip(x, sub.numba_ns_per_node_step):
+        ax.text(xi - 0.2, v * 1.15, f"{v:.1f} ns", ha="center", fontsize=7)
+    ax.set_ylim(1, sub.numpy_ns_per_node_step.max() * 3)
     ax.legend(fontsize=8)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
@@ -188,8 +216,11 @@ def _plot_accuracy(table, path):
     axes[2].set_xscale("log")
     axes[2].set(xlabel="dt (gamma/k)", ylabel="|relative error| (bars: sampling error)",
                 title="weak error, D = 1e-3")
+    from matplotlib.ticker import NullFormatter
+
     for ax in axes:
         ax.legend(fontsize=7)
+        ax.xaxis.set_minor_formatter(NullFormatter())  # crowded minor labels on the short log axes
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
     plt.close(fig)

@@ -2,13 +2,18 @@
 
 Two engines advance the same scheme with the same random numbers:
 
-* the numba kernels (:func:`run_numba`) work on the sparse neighbour structure: the CSR arrays of
-  the dynamical matrix (harmonic forces) or the bond lists (nonlinear geometric springs). The
-  polarity is kept as the unit vector ``n = (cos theta, sin theta)`` and turned by the angle
-  increment of each step (an exact rotation, renormalised by one Newton step, so ``|n| = 1`` to
-  rounding; ``theta`` is only formed, by ``atan2``, when a state is saved). Euler with harmonic
-  forces runs as one fused pass per step (forces, update and noise draw node by node, double-
-  buffered ``u``); Heun and the nonlinear springs go through :func:`_velocity`;
+* the numba kernels (:func:`run_numba`) work on the sparse neighbour structure. The polarity is
+  kept as the unit vector ``n = (cos theta, sin theta)`` and turned by the angle increment ``d`` of
+  each step (renormalised by one Newton step, so ``|n| = 1`` to rounding; ``theta`` is only formed,
+  by ``atan2``, when a state is saved). The rotation uses the Taylor polynomials of ``sin d`` and
+  ``cos d - 1`` (degree 7 and 8, truncation error < 6e-18) when every ``|d| <= TAYLOR_MAX`` in the
+  step, else ``sin``/``cos``, so large noise stays exact.
+  Harmonic forces (both schemes) go through :func:`_run_dia`: ``M`` in diagonal storage on split
+  x and y rows (a W x L ladder has 8 nonzero diagonals: offsets 0, +-1, +-L in node index for
+  xx and yy), unsigned indices so that numba emits no negative-index wraparound and LLVM
+  vectorises every node loop. Structures whose diagonal storage would hold more than
+  ``_DIA_FILL_MAX`` entries per nonzero fall back to the CSR kernels (:func:`_euler_harmonic`,
+  :func:`_run_kernel`), as do the nonlinear springs (bond lists, :func:`_velocity`);
 * the plain numpy reference (:func:`run_numpy`) keeps ``theta`` itself, evaluates
   ``cos``/``sin`` every step and does a dense ``M @ u`` per step. It exists for the tests.
 
