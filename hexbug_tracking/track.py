@@ -190,7 +190,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     DataFrame
         The tracks table (DESIGN.md), one row per (frame, node), NaN where a node was not seen.
         ``attrs``: fps, width, length, units="px", source, software_version, parameters (options and
-        the ring model), reference_positions (node centres on the first frame), lattice_angle_deg,
+        the ring model), first_frame_positions (node centres on the first frame; not the mechanical reference), lattice_angle_deg,
         spacing_px, summary (see :func:`summarize`).
 
     Raises
@@ -231,7 +231,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
             model = RingModel(**{k: (tuple(v) if k == "marker" and v is not None else v)
                                  for k, v in manifest["model"].items()})
             lattice_info = manifest["lattice"]
-            tracker = SiteTracker(lattice_info["reference_positions"], np.full(width * length, np.nan), model,
+            tracker = SiteTracker(lattice_info["first_frame_positions"], np.full(width * length, np.nan), model,
                                   lattice_info["spacing_px"], n_angles=n_angles, iterations=iterations, engine=engine)
             if chunks:
                 last_chunk = chunks[-1]
@@ -300,7 +300,7 @@ def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, marker
     theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
                                np.full(len(pos), np.nan), model.marker_area)
     tracker = SiteTracker(pos, theta, model, fit.spacing, n_angles=n_angles, iterations=iterations, engine=engine)
-    info = {"reference_positions": pos.tolist(), "spacing_px": fit.spacing,
+    info = {"first_frame_positions": pos.tolist(), "spacing_px": fit.spacing,
             "lattice_angle_deg": float(np.degrees(fit.angle))}
     return tracker, model, info
 
@@ -329,7 +329,7 @@ def _finish(rows, src, fps_, width, length, opts, model, lattice_info, t_start):
     table.attrs = {"fps": fps_, "width": int(width), "length": int(length), "units": "px", "source": str(src.path),
                    "software_version": __version__,
                    "parameters": {**opts, "ring_model": asdict(model) if model is not None else None},
-                   "reference_positions": (lattice_info or {}).get("reference_positions"),
+                   "first_frame_positions": (lattice_info or {}).get("first_frame_positions"),
                    "spacing_px": (lattice_info or {}).get("spacing_px"),
                    "lattice_angle_deg": (lattice_info or {}).get("lattice_angle_deg"),
                    "summary": summarize(table, elapsed=elapsed)}

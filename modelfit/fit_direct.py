@@ -183,22 +183,12 @@ def _rot(angle: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def _exact_reference_source(attrs: dict) -> bool:
-    """Whether ``attrs["reference_positions"]`` is the exact mechanical reference.
-
-    Simulations and scene ground truth store the exact reference; a tracker's stored positions (e.g.
-    the first frame's) are not a reference, and taking them as one biases the stiffness fit.
-    """
-    src = str(attrs.get("source", ""))
-    return src.startswith("simulation") or src.startswith("hexbug scene") or attrs.get("reference_exact") is True
-
-
 def tracks_to_arrays(table: pd.DataFrame, *, width: int, length: int) -> TrackArrays:
     """Turn a tracks table into lattice-frame arrays for the estimators.
 
     The lattice frame (long axis, spacing) comes from a least-squares fit of the ideal square
     lattice to the exact reference positions of ``table.attrs["reference_positions"]`` when the
-    table comes from a simulation or a scene's ground truth (``source``), else to the median position
+    table carries them (simulations and scene ground truth do), else to the median position
     of each node over the recording (the reference itself is then fitted with the dynamics). Frames missing from
     the table become NaN rows; the sampling interval comes from the ``time`` column.
 
@@ -237,7 +227,7 @@ def tracks_to_arrays(table: pd.DataFrame, *, width: int, length: int) -> TrackAr
     rows, cols = np.divmod(np.arange(n), length)
     grid = np.column_stack([cols, rows]).astype(float)
     ref = attrs.get("reference_positions")
-    exact = ref is not None and np.shape(ref) == (n, 2) and _exact_reference_source(attrs)
+    exact = ref is not None and np.shape(ref) == (n, 2)
     if exact:
         points = np.asarray(ref, dtype=float)
     else:

@@ -54,7 +54,7 @@ def test_clean_small_video_in_memory():
     assert a["fps"] == 25.0 and a["width"] == 2 and a["length"] == 4 and a["units"] == "px"
     assert a["summary"]["frames"] == 10 and a["summary"]["found_per_frame_min"] == 8 and a["summary"]["gaps"] == 0
     np.testing.assert_allclose(table["time"].to_numpy()[::8], np.arange(10) / 25.0)
-    np.testing.assert_allclose(np.array(a["reference_positions"]), pos[0], atol=0.05)
+    np.testing.assert_allclose(np.array(a["first_frame_positions"]), pos[0], atol=0.05)
     assert list(table.columns[:8]) == ["frame", "time", "node", "row", "col", "x", "y", "theta"]
 
 
