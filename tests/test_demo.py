@@ -15,28 +15,33 @@ from modelfit.commands import demo
 SAMPLE_DIR = Path(__file__).resolve().parents[1] / "sample_data"
 
 
-def test_demo_writes_outputs_and_prints_key_numbers(tmp_path, capsys, monkeypatch):
+def test_demo_runs_the_whole_chain_and_recovers_the_truth(tmp_path, capsys, monkeypatch):
+    """video -> track -> analyze -> fit -> compare on the bundled recording; Pi and D within 10 %."""
     monkeypatch.chdir(tmp_path)
     assert main(["demo"]) == 0  # default folder demo_output/ in the working directory
     out = tmp_path / "demo_output"
-    for name in OUTPUT_FILES:
+    for name in ["tracks.parquet", "FIT.json", "compare/compare.png"] + [f"analysis/{n}" for n in OUTPUT_FILES]:
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
     printed = capsys.readouterr().out
-    s = json.loads((out / "summary.json").read_text())
-    assert "regime: oscillating" in printed and "demo_output" in printed
-    assert f"{s['peak_frequency']:.4g}" in printed
-    truth = demo.analysis_truth()
-    assert s["regime"] == truth["regime"]
-    assert abs(s["peak_frequency"] - truth["f_osc_hz"]) < s["psd_frequency_resolution"] / 2
-    assert s["dominant_polarity_mode"] == truth["oscillating_mode"]
-    assert abs(s["lattice_rotation_deg"] - truth["rotation_deg"]) < 0.1
+    summary = json.loads((out / "analysis" / "summary.json").read_text())
+    assert summary["regime"] == "oscillating" and "regime: oscillating" in printed
+    truth = demo.sample_truth()
+    fit = json.loads((out / "FIT.json").read_text())
+    for name in ("Pi", "D"):
+        assert abs(fit[name] / truth[name] - 1) < 0.10, (name, fit[name], truth[name])
+        assert f"truth {truth[name]:.4g}" in printed
+    # the tracks are the truth's to tracking accuracy (same frames, nodes, sub-pixel positions)
+    tracks = read_tracks(out / "tracks.parquet")
+    true = read_tracks(SAMPLE_DIR / "sample_scene" / "truth.parquet")
+    assert len(tracks) == len(true)
+    assert np.sqrt(np.mean((tracks["x"] - true["x"]) ** 2 + (tracks["y"] - true["y"]) ** 2)) < 0.1
 
 
 def test_demo_missing_sample_data_is_a_clear_error(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(demo, "SAMPLE_TRACKS", "not_there.parquet")
+    monkeypatch.setattr(demo, "SAMPLE_SCENE", "not_there")
     assert main(["demo", "-o", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "bundled sample data not found" in err
+    assert err.count("\n") == 1 and "bundled sample recording not found" in err
     assert not (tmp_path / "o").exists()
 
 

@@ -387,7 +387,7 @@ SCENE_FILES = sorted((ROOT / "scenes").glob("*.toml")) + [ROOT / "sample_data" /
 @pytest.mark.parametrize("path", SCENE_FILES, ids=lambda p: p.name)
 def test_committed_scene_files_load(path):
     scene = load_scene(path)
-    assert scene.n_frames == 301 and scene.structure["width"] == 2 and scene.structure["length"] == 12
+    assert scene.n_frames == (901 if path.parent.name == "sample_data" else 301) and scene.structure["width"] == 2 and scene.structure["length"] == 12
     assert scene.dynamics["Pi"] / 0.012713 == pytest.approx(4.17, rel=1e-3)
 
 
@@ -401,21 +401,21 @@ def test_sample_recording_matches_its_scene_file():
     """The committed truth is what ``hexbug scene sample_data/sample_scene.toml`` makes (first frames)."""
     folder = ROOT / "sample_data" / "sample_scene"
     truth = read_tracks(folder / "truth.parquet")
-    assert truth["frame"].nunique() == 301 and truth.attrs["fps"] == 30.0
+    assert truth["frame"].nunique() == 901 and truth.attrs["fps"] == 30.0
     assert resolve(load_scene(folder / "scene_resolved.toml")) == resolve(load_scene(SCENE_FILES[-1]))
     video, motion = scene_video(load_scene(SCENE_FILES[-1]), frames=3)
     again = video.truth()
     assert np.array_equal(again[["x", "y", "theta"]].to_numpy(), truth.iloc[:72][["x", "y", "theta"]].to_numpy())
-    # the oscillation regime: the transverse polarization reverses within the 10 s
+    # the oscillation regime: the transverse polarization reverses within the 30 s
     data = np.load(folder / "trajectory.npz")
     m_perp = np.sin(data["theta"]).mean(axis=1)
     assert m_perp.max() > 0.4 and m_perp.min() < -0.4
     import cv2
 
     cap = cv2.VideoCapture(str(folder / "video.mp4"))
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 301
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 901
     ok, first = cap.read()
-    # mp4v is lossy (and shifts dark greys by a few levels): compare the pictures, not the bytes
+    # H.264 is lossy: compare the pictures, not the bytes
     a, b = first.astype(float).mean(axis=-1), video.get_frame(0).astype(float).mean(axis=-1)
     assert ok and np.corrcoef(a.ravel(), b.ravel())[0, 1] > 0.98 and np.abs(a - b).mean() < 5.0
 
