@@ -6,14 +6,14 @@ measured numbers beside the paper's, the parameters, replicas and cost of every 
 results are kept in ``OUTDIR/runs/<sweep>/``, so a rerun only draws the figures again (and an
 interrupted report resumes where it stopped).
 
-Sizes: the bundled files are the default report, about 24 CPU-minutes of simulation (416 tasks;
-measured: 12.4 CPU-minutes at ``scale=0.5``, which took 31 minutes of wall time on 2 cores shared
-with a load of ~10), i.e. about 12 minutes on 2 free cores; ``scale`` multiplies every run
+Sizes: the bundled files are the default report, about 18 CPU-minutes of simulation (416 tasks;
+measured: 9.1 CPU-minutes at ``scale=0.5``, which took 16.5 minutes of wall time on 2 cores shared
+with a load of ~8), i.e. about 10 minutes on 2 free cores; ``scale`` multiplies every run
 duration (transients and Welch segments are kept, segments capped at half the run); ``full=True``
 runs :data:`FULL_DURATION` times longer with :data:`FULL_REPLICAS` times the replicas, ~20x the
-cost (~8 CPU-hours: use a cluster). The paper does not state its run lengths.
-The kept spectra are full Welch spectra (up to the Nyquist frequency): ``OUTDIR/runs`` takes
-~300 MB for the default report.
+cost (~6 CPU-hours: use a cluster). The paper does not state its run lengths.
+The sweep files keep the spectra up to ``output.spectrum_fmax`` only: ``OUTDIR/runs`` takes
+about 50 MB.
 """
 
 from __future__ import annotations

@@ -28,14 +28,14 @@ def register(subparsers) -> None:
 
     r = subparsers.add_parser(
         "report", help="run the bundled paper sweeps and write reports/paper/REPORT.md with figures",
-        description="Run the bundled sweeps (sweeps/*.toml; default size about 24 CPU-minutes, i.e. ~12 minutes "
+        description="Run the bundled sweeps (sweeps/*.toml; default size about 18 CPU-minutes, i.e. ~10 minutes "
                     "on 2 free cores) and write OUTDIR/REPORT.md with figures and measured numbers beside the "
                     "paper's (Figs. 2-6), each with its parameters, replicas and cost. Sweep results are kept "
                     "under OUTDIR/runs/, so a rerun only draws the figures and an interrupted report resumes.")
     r.add_argument("-o", "--output", type=Path, default=Path("reports/paper"), metavar="OUTDIR",
                    help="report folder (default reports/paper)")
     r.add_argument("--full", action="store_true",
-                   help="the paper's statistics: 5x longer runs, 4x the replicas (~8 CPU-hours; use a cluster)")
+                   help="the paper's statistics: 5x longer runs, 4x the replicas (~6 CPU-hours; use a cluster)")
     r.add_argument("--scale", type=float, default=None,
                    help="multiply every run duration by this factor, on top of --full (default 1)")
     r.add_argument("--only", nargs="+", default=None, metavar="FIG", help="only these figures (fig2 fig3 fig4_5 fig6)")
