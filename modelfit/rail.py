@@ -281,27 +281,9 @@ def _cg_rhs(u, m, pi, w, d):
     return f, 0.5 * (1.0 - m * m) * f - d * m
 
 
-def _cg_numpy(u, m, pi, w, d, dt, nsteps, save_every, out_u, out_m):
-    """Reference RK4 kernel for ``eq:toy_model_1mode`` (scalar state)."""
-    for k in range(nsteps):
-        f1u, f1m = _cg_rhs(u, m, pi, w, d)
-        f2u, f2m = _cg_rhs(u + 0.5 * dt * f1u, m + 0.5 * dt * f1m, pi, w, d)
-        f3u, f3m = _cg_rhs(u + 0.5 * dt * f2u, m + 0.5 * dt * f2m, pi, w, d)
-        f4u, f4m = _cg_rhs(u + dt * f3u, m + dt * f3m, pi, w, d)
-        u += dt / 6.0 * (f1u + 2.0 * f2u + 2.0 * f3u + f4u)
-        m += dt / 6.0 * (f1m + 2.0 * f2m + 2.0 * f3m + f4m)
-        if (k + 1) % save_every == 0:
-            out_u[(k + 1) // save_every] = u
-            out_m[(k + 1) // save_every] = m
-    return u, m
+def _make_cg_kernel(rhs):
+    """The RK4 loop for ``eq:toy_model_1mode`` (scalar state) around a right-hand side ``rhs``."""
 
-
-def _make_numba_cg():
-    import numba
-
-    rhs = numba.njit(cache=True)(_cg_rhs)
-
-    @numba.njit(cache=True)
     def kernel(u, m, pi, w, d, dt, nsteps, save_every, out_u, out_m):
         for k in range(nsteps):
             f1u, f1m = rhs(u, m, pi, w, d)
@@ -316,6 +298,16 @@ def _make_numba_cg():
         return u, m
 
     return kernel
+
+
+#: Reference RK4 kernel (plain Python); the numba engine compiles the very same loop.
+_cg_numpy = _make_cg_kernel(_cg_rhs)
+
+
+def _make_numba_cg():
+    import numba
+
+    return numba.njit(cache=False)(_make_cg_kernel(numba.njit(cache=True)(_cg_rhs)))
 
 
 @dataclass(frozen=True)

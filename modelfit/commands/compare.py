@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from .fit import add_fit_arguments
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -12,17 +14,8 @@ def register(subparsers) -> None:
                     "figures of experiment against model: the M_perp spectrum of the data over the model's "
                     "spread over replicas, the polarity mode spectra, the M_perp histograms, and the data "
                     "point on the model's sqrt(<M_perp^2>)-vs-Pi curve with Pi_c = 2(omega_1^2 + D).")
-    p.add_argument("tracks", type=Path, help="tracks table (.parquet or .csv)")
-    p.add_argument("--width", type=int, default=None, help="number of rows W (default: from the file)")
-    p.add_argument("--length", type=int, default=None, help="number of free columns L (default: from the file)")
-    p.add_argument("--prestretch", type=float, default=1.28, help="alpha of the ideal ladder (default 1.28)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="output folder")
-    p.add_argument("--budget", type=int, default=16, help="simulated replicas (default 16, at least 3)")
+    add_fit_arguments(p, output_help="output folder", budget_help="simulated replicas (default 16, at least 3)")
     p.add_argument("--curve-points", type=int, default=7, help="Pi values of the model curve (default 7)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the replicas (default 0)")
-    p.add_argument("--separate-stiffness", action="store_true", help="separate longitudinal/transverse stiffness")
-    p.add_argument("--noise-correction", choices=("auto", "on", "off"), default="auto",
-                   help="localization-noise correction (default auto)")
     p.set_defaults(func=main)
 
 

@@ -17,20 +17,25 @@ def register(subparsers) -> None:
                     "--budget replicas simulated like the recording refine it, give bootstrap intervals and a "
                     "goodness of fit. A parameter the data cannot determine is reported as not identifiable "
                     "(null value, unbounded interval, the reason).")
+    add_fit_arguments(p, output_help="FIT.json to write",
+                      budget_help="simulated replicas for step 2 (default 16; 0 = direct estimate only)")
+    p.add_argument("--figures", type=Path, default=None, help="folder for the experiment-vs-model figures")
+    p.set_defaults(func=main)
+
+
+def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
+    """The options that ``hexbug fit`` and ``hexbug compare`` share."""
     p.add_argument("tracks", type=Path, help="tracks table (.parquet or .csv)")
     p.add_argument("--width", type=int, default=None, help="number of rows W (default: from the file)")
     p.add_argument("--length", type=int, default=None, help="number of free columns L (default: from the file)")
     p.add_argument("--prestretch", type=float, default=1.28, help="alpha of the ideal ladder (default 1.28)")
-    p.add_argument("-o", "--output", type=Path, required=True, help="FIT.json to write")
-    p.add_argument("--figures", type=Path, default=None, help="folder for the experiment-vs-model figures")
-    p.add_argument("--budget", type=int, default=16,
-                   help="simulated replicas for step 2 (default 16; 0 = direct estimate only)")
+    p.add_argument("-o", "--output", type=Path, required=True, help=output_help)
+    p.add_argument("--budget", type=int, default=16, help=budget_help)
     p.add_argument("--seed", type=int, default=0, help="seed of the replicas (default 0)")
     p.add_argument("--separate-stiffness", action="store_true",
                    help="fit separate longitudinal and transverse stiffness rates")
     p.add_argument("--noise-correction", choices=("auto", "on", "off"), default="auto",
                    help="localization-noise correction of the angular statistics (default auto)")
-    p.set_defaults(func=main)
 
 
 def run_fit(args):
