@@ -18,12 +18,38 @@ from .bench import footer, pareto_front, write_summary
 
 __all__ = ["write_report", "markdown_table", "SECTIONS"]
 
-#: Cost axes of the simulator: the default scheme and step (modelfit.simulate: Euler-Maruyama, dt = 1e-2).
-SIM_DEFAULT = ("euler", 1e-2)
-#: The tracker's defaults (hexbug_tracking.link.SiteTracker and track_video).
-TRACK_DEFAULT = {"n_angles": 128, "iterations": 2, "search_px": 0.0}
+def _sim_default() -> tuple:
+    import inspect
+
+    from .simulate import simulate_ladder
+
+    params = inspect.signature(simulate_ladder).parameters
+    return params["integrator"].default, float(params["dt"].default)
+
+
+#: The simulator's default scheme and step (modelfit.simulate.simulate_ladder: Euler-Maruyama, dt = 1e-2).
+SIM_DEFAULT = _sim_default()
+def _track_defaults() -> dict:
+    """The tracker's defaults as ``hexbug track`` uses them (signature of track_video; search_px of RingModel)."""
+    import inspect
+
+    out = {"n_angles": 128, "iterations": 1, "search_px": 0.0}
+    try:
+        from hexbug_tracking.track import track_video
+
+        params = inspect.signature(track_video).parameters
+        for key in ("n_angles", "iterations"):
+            if key in params and isinstance(params[key].default, (int, float)):
+                out[key] = params[key].default
+    except ImportError:
+        pass
+    return out
+
+
+#: The tracker's defaults (hexbug_tracking.track.track_video).
+TRACK_DEFAULT = _track_defaults()
 SIM_SHORT = {"strong_u_D0": "strong error of u at D = 0 (l_a)", "weak_mperp2_D1e-3": "relative weak error of "
-             "<M_perp^2> at D = 1e-3", "weak_peak_freq_D1e-3": "relative weak error of f_peak at D = 1e-3"}
+             "mean(M_perp^2) at D = 1e-3", "weak_peak_freq_D1e-3": "relative weak error of f_peak at D = 1e-3"}
 SIM_QUANTITIES = {"strong_u_D0": ("strong error, D = 0: max |u - u_ref| at T = 200 (l_a)", False),
                   "weak_mperp2_D1e-3": ("weak error, D = 1e-3: |<M_perp^2> - ref| / ref", True),
                   "weak_peak_freq_D1e-3": ("weak error, D = 1e-3: |f_peak - ref| / ref", True)}
@@ -38,14 +64,14 @@ def _fmt(x) -> str:
         if not np.isfinite(x):
             return "–"
         return f"{x:.3g}" if abs(x) < 1e5 else f"{x:.3e}"
-    return str(x).replace("|", "/")
+    return str(x).replace("|", "/").replace("<", "&lt;").replace(">", "&gt;")  # not read as HTML tags
 
 
 def markdown_table(df: pd.DataFrame, *, max_rows: int = 60) -> str:
     """A pipe table of ``df`` (numbers to 3 significant digits, NaN as a dash)."""
     if len(df) > max_rows:
         df = df.iloc[:max_rows]
-    lines = ["| " + " | ".join(str(c) for c in df.columns) + " |", "|" + "---|" * len(df.columns)]
+    lines = ["| " + " | ".join(_fmt(str(c)) for c in df.columns) + " |", "|" + "---|" * len(df.columns)]
     for row in df.itertuples(index=False):
         lines.append("| " + " | ".join(_fmt(v) for v in row) + " |")
     return "\n".join(lines)
@@ -117,9 +143,13 @@ def _front_plot(ax, cost, error, labels=None, *, groups=None, default=None, logx
         front = pareto_front(front_cost, error)
         if len(front):
             ax.plot(cost[front], error[front], "k-", lw=1, drawstyle="steps-post", label="Pareto front", zorder=0)
-    if default is not None and np.isfinite(cost[default]) and np.isfinite(error[default]):
-        ax.plot(cost[default], error[default], "*", ms=15, mfc="gold", mec="k",
-                label="default" + (" (on the front)" if default in set(front) else " (off the front)"))
+    marks = [i for i in np.atleast_1d(default if default is not None else []).astype(int)
+             if np.isfinite(cost[i]) and np.isfinite(error[i])]
+    if marks:
+        n_on = sum(i in set(front) for i in marks)
+        where = ("on the front" if n_on == len(marks) else "off the front" if n_on == 0
+                 else f"{n_on} of {len(marks)} on the front")
+        ax.plot(cost[marks], error[marks], "*", ms=15, mfc="gold", mec="k", ls="none", label=f"default ({where})")
     ok = np.isfinite(cost) & np.isfinite(error)
     from matplotlib.ticker import NullFormatter
 
@@ -163,20 +193,28 @@ def _sim_section(d: Path, figdir: Path, stamp: str, quick: bool):
         ax.title.set_fontsize(8)
         ax.legend(fontsize=7)
         if len(is_def):
-            head[f"simulator default (euler, dt=0.01): {SIM_SHORT[q]}"] = float(s.rel_error[is_def[0]])
+            key = f"simulator default ({SIM_DEFAULT[0]}, dt={SIM_DEFAULT[1]:g}): {SIM_SHORT[q]}"
+            head[key] = float(s.rel_error[is_def[0]])
             on_front[q] = bool(is_def[0] in set(front))
     fig.suptitle("Simulator: error vs cost of scheme x dt (labels: dt; W=2 x L=12, Pi/omega_1^2 = 4.17)"
                  + (" [quick]" if quick else ""), fontsize=9)
     figs = [_save(fig, figdir / "simulate_pareto.png", stamp)]
     # table: one row per scheme and dt
     wide = acc.pivot_table(index=["integrator", "dt"], columns="quantity", values="rel_error").reset_index()
+    sd = acc[acc.quantity.str.startswith("weak")].pivot_table(index=["integrator", "dt"], columns="quantity",
+                                                              values="rel_stderr")
+    for q in sd.columns:  # the sampling error beside each weak error
+        col = sd[q]
+        wide.insert(list(wide.columns).index(q) + 1, f"± {q}",
+                    [col.get((i, dt), np.nan) for i, dt in zip(wide.integrator, wide.dt)])
     cost = acc[acc.quantity == "strong_u_D0"].set_index(["integrator", "dt"])["ns_per_node_step"]
     wide["ns/node-step"] = [cost.get((i, dt), np.nan) for i, dt in zip(wide.integrator, wide.dt)]
     ref = cost.get(SIM_DEFAULT, np.nan) / SIM_DEFAULT[1]
     wide["cost per model time / default"] = wide["ns/node-step"] / wide.dt / ref
     wide = wide.rename(columns={"strong_u_D0": "strong err u (l_a)", "strong_theta_D0": "strong err theta (rad)",
                                 "weak_mperp2_D1e-3": "weak rel err <M_perp^2>",
-                                "weak_peak_freq_D1e-3": "weak rel err f_peak"})
+                                "weak_peak_freq_D1e-3": "weak rel err f_peak",
+                                "± weak_mperp2_D1e-3": "± (sampling)", "± weak_peak_freq_D1e-3": "± (sampling) "})
     sp = speed[["case", "integrator", "N", "replicas", "numba_ns_per_node_step", "numpy_ns_per_node_step",
                 "speedup"]].rename(columns={"numba_ns_per_node_step": "numba ns/node-step",
                                             "numpy_ns_per_node_step": "dense numpy ns/node-step",
@@ -185,11 +223,16 @@ def _sim_section(d: Path, figdir: Path, stamp: str, quick: bool):
     if len(one):
         head["simulator W2xL12 Euler: numba ns per node-step"] = float(one.numba_ns_per_node_step.iloc[0])
         head["simulator W2xL12 Euler: speed ratio to dense numpy (same run)"] = float(one.speedup.iloc[0])
+    weak = acc[acc.quantity.str.startswith("weak")]
+    resolved = int((weak.error > 2 * weak.stderr).sum())
     text = ["Error against exact references (a Heun run at a much finer dt; see `bench_simulate.py`), against "
             "the cost of one unit of model time per node (ns per node-step / dt: a smaller dt costs more steps). "
-            "Black line: the Pareto front; star: the default (Euler-Maruyama, dt = 1e-2). Weak errors below "
-            "their sampling error (grey bars) are not resolved.",
-            "", "Default on the front: " + "; ".join(f"{SIM_SHORT[q]}: {'yes' if v else 'no'}" for q, v in on_front.items()),
+            "Black line: the Pareto front; star: the default "
+            f"({SIM_DEFAULT[0]}, dt = {SIM_DEFAULT[1]:g}). Weak errors below "
+            f"their sampling error (grey bars) are not resolved: here {resolved} of {len(weak)} weak errors exceed "
+            "twice their sampling error, so the weak panels show how small the bias is, not its ranking.",
+            "", "Default on the front: " + "; ".join(f"{SIM_SHORT[q]}: {'yes' if v else 'no'}"
+                                                     for q, v in on_front.items()),
             "", f"![simulator Pareto](report/{figs[0]})", "", markdown_table(wide), "",
             "Speed, numba kernel against the plain dense numpy reference (one `M @ u` per step) measured in the "
             "same run:", "", markdown_table(sp)]
@@ -248,7 +291,7 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
     sp["fps / decode fps"] = sp.fps_steady / dec
     kn = knob[["knob", "value", "ms_per_frame", "rmse_px", "theta_rmse_deg", "found"]].copy()
     kn.insert(3, "frames/s", 1e3 / knob.ms_per_frame)
-    kn.insert(4, "fps / decode fps", 1e3 / knob.ms_per_frame / dec)
+    kn.insert(4, "tracking fps / decode fps", 1e3 / knob.ms_per_frame / dec)
     kn["default"] = np.isin(np.arange(len(kn)), dflt)
     head = {}
     pipes = speed.set_index("pipeline")
@@ -261,10 +304,18 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
         head["trackpy pipeline: fps / decode-only fps"] = float(pipes.loc["trackpy", "fps"] / dec)
         head["trackpy pipeline: position RMSE (px)"] = float(pipes.loc["trackpy", "rmse_px"])
     on = [bool(len(dflt) and dflt[0] in set(f)) for f in fronts]
+    spread = ""
+    if len(dflt) > 1:
+        ms = knob.ms_per_frame.to_numpy()[dflt]
+        spread = (f" The default configuration is measured {len(dflt)} times (once per knob): {ms.min():.2f} to "
+                  f"{ms.max():.2f} ms per frame, the timing noise of this run on a shared machine; differences "
+                  "smaller than that are not resolved.")
     text = ["Error against the ground truth of a rendered 1920x1080 H.264 recording (24 nodes; see "
             "`bench_track.py`). Knob rows: one knob changed from the defaults "
             f"({', '.join(f'{k}={v:g}' for k, v in TRACK_DEFAULT.items())}, no downscaling) at a time. "
-            "Ratios are to `cv2.VideoCapture` decoding alone on the same file, same run.",
+            "Ratios are to `cv2.VideoCapture` decoding alone on the same file, same run (knob rows time the "
+            "tracking of frames already decoded, so their ratio is tracking-only speed over decoding speed)."
+            + spread,
             "", f"Default on the front: position {'yes' if on[0] else 'no'}, polarity {'yes' if on[1] else 'no'}.",
             "", f"![tracker Pareto](report/{figs[0]})", "", "Whole pipelines:", "", markdown_table(sp), "",
             "Knobs:", "", markdown_table(kn)]
@@ -313,8 +364,21 @@ def _scene_section(d: Path, figdir: Path, stamp: str, quick: bool):
 _TIME_COLS = ("seconds", "time_s", "wall_s", "cpu_s", "elapsed_s", "cost_s")
 
 
+def _default_of(func, key, fallback):
+    import inspect
+
+    value = inspect.signature(func).parameters[key].default
+    return fallback if value is inspect.Parameter.empty else value
+
+
+def _fit_default_budget() -> int:
+    from .fit import fit_tracks
+
+    return int(_default_of(fit_tracks, "budget", 16))
+
+
 #: Default simulation budget of step 2 (modelfit.fit.fit_tracks).
-FIT_DEFAULT_BUDGET = 16
+FIT_DEFAULT_BUDGET = _fit_default_budget()
 
 
 def _fit_section(d: Path, figdir: Path, stamp: str, quick: bool):
@@ -336,7 +400,7 @@ def _fit_section(d: Path, figdir: Path, stamp: str, quick: bool):
     dflt = np.flatnonzero(bu.budget == FIT_DEFAULT_BUDGET)
     for ax, q in zip(axes[1], ("Pi", "D")):
         _front_plot(ax, bu.cpu_seconds, bu[f"median_rel_width_{q}"], [f"{int(b)}" for b in bu.budget],
-                    groups=bu.case, per_group=True, default=dflt[0] if len(dflt) else None)
+                    groups=bu.case, per_group=True, default=dflt if len(dflt) else None)
         ax.set(xlabel=f"CPU seconds per fit (labels: simulation budget; {int(bu.frames.iloc[0])} frames)",
                ylabel=f"median relative width of the 95 % interval of {q}",
                title=f"step 2 vs simulation budget: {q}")

@@ -1,6 +1,7 @@
 """hexbug bench: the Pareto front, a failing or missing benchmark never hides the others, the quick
 report (CI smoke test: every section, finite headline numbers that agree with the CSV files)."""
 
+import html
 import json
 import math
 import re
@@ -124,7 +125,7 @@ def check_report(out):
     assert head and all(v is not None and math.isfinite(v) for v in head.values()), head
     # the summary table of the report shows the same finite numbers
     rows = re.findall(r"^\| ([^|]+) \| ([^|]+) \|$", text.split("## Summary")[1].split("## Benchmarks run")[0], re.M)
-    shown = {k.strip(): v.strip() for k, v in rows[1:]}
+    shown = {html.unescape(k.strip()): v.strip() for k, v in rows[1:]}
     assert set(shown) == set(head) and all(_NUMBER.match(v) for v in shown.values()), shown
     # headline numbers agree with the raw tables of the same run
     rep = out / "report"
