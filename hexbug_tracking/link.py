@@ -26,8 +26,9 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from .detect import RingModel, _circle_kernels, measure_rings, N_ANGLES
+from .detect import RingModel, measure_rings, N_ANGLES
 from .errors import LatticeError
+from .first_frame import _circle_kernels
 
 __all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH"]
 

@@ -24,7 +24,8 @@ import pandas as pd
 
 from . import __version__
 from .cli import progress as _progress
-from .detect import N_ANGLES, RingModel, find_rings, is_black, measure_rings, to_gray, parse_color
+from .detect import N_ANGLES, RingModel, is_black, measure_rings, to_gray
+from .first_frame import find_rings, parse_color
 from .errors import ParameterError, VideoError
 from .link import SiteTracker, assign_lattice, resolve_heading
 from .tracks import COLUMNS, atomic_write
