@@ -43,6 +43,17 @@ def _bil(g, x, y):
 
 
 @nb.njit(cache=True, nogil=True)
+def _median_where(values, good, buf):
+    """Median of ``values[good]``; ``buf`` is scratch space of at least ``good.sum()`` floats."""
+    j = 0
+    for a in range(len(values)):
+        if good[a]:
+            buf[j] = values[a]
+            j += 1
+    return np.median(buf[:j])
+
+
+@nb.njit(cache=True, nogil=True)
 def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
     """Fill px, py, pe with edge points; returns (count, contrast, profile max, interior)."""
     n_r = int(math.floor((r_out + m + 1e-9 - (r_in - m)) / _STEP)) + 1
@@ -88,7 +99,7 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
             fo[a] += P[a, n_r - _NT + k] / _NT
             fi[a] += P[a, k] / _NT
     # median radial profile: only its maximum is used, which sits where the mean profile peaks
-    col = np.empty(n_good)
+    buf = np.empty(n_good)
     k_mean = 0
     best_mean = -np.inf
     for k in range(n_r):
@@ -100,39 +111,17 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
             k_mean = k
     pmax = -np.inf
     for k in range(max(0, k_mean - 2), min(n_r, k_mean + 3)):
-        j = 0
-        for a in range(n_ang):
-            if good[a]:
-                col[j] = P[a, k]
-                j += 1
-        pmax = max(pmax, np.median(col))
-    gi = np.empty(n_good)
-    j = 0
-    for a in range(n_ang):
-        if good[a]:
-            gi[j] = fi[a]
-            j += 1
-    interior = np.median(gi)
+        pmax = max(pmax, _median_where(P[:, k], good, buf))
+    interior = _median_where(fi, good, buf)
     cont = np.empty(2 * n_ang)
     n_cont = 0
     count = 0
     c = np.empty(n_ang)
-    tmp = np.empty(n_good)
     for edge in range(2):
         for a in range(n_ang):
             c[a] = peak[a] - (fo[a] if edge == 0 else fi[a])
-        j = 0
-        for a in range(n_ang):
-            if good[a]:
-                tmp[j] = c[a]
-                j += 1
-        c_med = np.median(tmp)
-        j = 0
-        for a in range(n_ang):
-            if good[a]:
-                tmp[j] = fo[a] if edge == 0 else fi[a]
-                j += 1
-        fl_med = np.median(tmp)
+        c_med = _median_where(c, good, buf)
+        fl_med = _median_where(fo if edge == 0 else fi, good, buf)
         for a in range(n_ang):
             fl = fo[a] if edge == 0 else fi[a]
             t = (peak[a] + fl) / 2
@@ -266,15 +255,6 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
         for i in range(n):
             keep[i] = new[i]
     return cx, cy, r_out, r_in
-
-
-@nb.njit(cache=True, nogil=True)
-def _quantile(v, q):
-    s = np.sort(v)
-    pos = q * (len(s) - 1)
-    lo = int(math.floor(pos))
-    hi = min(lo + 1, len(s) - 1)
-    return s[lo] + (s[hi] - s[lo]) * (pos - lo)
 
 
 @nb.njit(cache=True, nogil=True)

@@ -280,7 +280,7 @@ def estimate_colors(frame, centres, model: RingModel, *, marker_color=None) -> R
     if frame.ndim != 3:
         return replace(model, marker=None, marker_area=0.0)
     h, w = frame.shape[:2]
-    pix, ring_pix = [], []
+    pix = []
     r_lim = model.r_in - 1.0
     for cx, cy in centres:
         xs = np.arange(max(0, int(cx - r_lim)), min(w, int(cx + r_lim) + 2))

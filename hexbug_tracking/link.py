@@ -243,7 +243,6 @@ class SiteTracker:
 
     def step(self, frame: np.ndarray, gray: np.ndarray) -> dict:
         """Measure every site on one frame; returns x, y, theta (NaN where not found) and found."""
-        n = len(self.last)
         guess = np.where(self.found[:, None], self.predict(), np.nan)
         res = measure_rings(frame, gray, guess, self.model, n_angles=self.n_angles, iterations=self.iterations,
                             engine=self.engine)

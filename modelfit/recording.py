@@ -165,7 +165,7 @@ class SceneVideo:
         self.sub_positions = sub_positions
         self.sub_theta = sub_theta
         self.engine = engine
-        cam, app = scene.camera, scene.appearance
+        cam = scene.camera
         self.mapping = camera_mapping(scene)
         self.style = render_style(scene)
         w, h = cam["resolution"]

@@ -54,7 +54,7 @@ import numpy as np
 from hexbug_tracking.errors import SceneError
 from hexbug_tracking.tracks import atomic_write
 
-from .effects import EFFECTS, REPEATABLE, Param
+from .effects import EFFECTS, REPEATABLE
 
 __all__ = ["SCHEMA", "Scene", "load_scene", "parse_scene", "resolve", "write_resolved", "CameraMapping",
            "camera_mapping", "render_style", "CODECS", "make_scene", "render_tracks"]

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from _scenes import ladder_video
-from hexbug_tracking.detect import RingModel, find_rings, measure_rings, parse_color, to_gray
+from hexbug_tracking.detect import find_rings, measure_rings, parse_color, to_gray
 from hexbug_tracking.errors import LatticeError, ParameterError, VideoError
 from hexbug_tracking.link import assign_lattice, resolve_heading
 

@@ -11,7 +11,6 @@ import math
 import numpy as np
 import pytest
 
-from hexbug_tracking.lattice import normal_modes
 from modelfit._fit_kernels import _grams_numba, _grams_numpy
 from modelfit.fit_direct import estimate_direct, fit_direct
 

@@ -1,8 +1,6 @@
 """``hexbug fit`` and ``hexbug compare`` on files: plain CSV, FIT.json, figures, errors."""
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -10,7 +8,7 @@ import pytest
 from hexbug_tracking.tracks import write_tracks
 from modelfit.cli import main
 
-from _fitdata import W, L, simulated_tracks
+from _fitdata import simulated_tracks
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,6 @@
 
 import json
 
-import numpy as np
 import pytest
 
 from modelfit.fit import fit_document, fit_tracks

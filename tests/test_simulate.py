@@ -6,7 +6,7 @@ The physics of the paper and the hard cases are in ``test_simulate_physics.py``.
 import numpy as np
 import pytest
 
-from hexbug_tracking.errors import ParameterError, UnstableTimeStepError
+from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.lattice import Ladder, dynamical_matrix
 from hexbug_tracking.tracks import read_tracks, write_tracks
 from modelfit.simulate import (DEFAULT_SPACING_LA, Trajectory, force_balance, simulate_ladder, stability_bound,

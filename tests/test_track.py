@@ -5,15 +5,11 @@ scene); the slow ones run the issue's full scenes (2 x 12 ladder, 1280 x 720 cle
 camera-like H.264 rotated by 5 degrees, hard cases) and assert the issue's numbers.
 """
 
-import subprocess
-import sys
-
 import numpy as np
 import pandas as pd
 import pytest
 
 from _scenes import ffmpeg_exe, ladder_video, write_folder, write_h264, write_video
-from hexbug_tracking.errors import LatticeError, VideoError
 from hexbug_tracking.track import track_video
 from hexbug_tracking.tracks import read_tracks
 from hexbug_tracking.video import ArraySource, TruncatedVideoError
