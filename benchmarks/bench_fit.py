@@ -118,8 +118,8 @@ def main(quick: bool = False, outdir=None) -> dict:
     outdir = Path(outdir or Path(__file__).parent / "results")
     outdir.mkdir(parents=True, exist_ok=True)
     if quick:
-        frames_df = bench_frames([1000, 3000, 10_000], seeds=3)
-        budget_df = bench_budget([0, 4, 8], seeds=2, frames=3000)
+        frames_df = bench_frames([1000, 3000], seeds=2)
+        budget_df = bench_budget([0, 4], seeds=2, frames=3000)
     else:
         frames_df = bench_frames([1000, 3000, 10_000, 30_000], seeds=8)
         budget_df = bench_budget([0, 4, 8, 16], seeds=4, frames=10_000)

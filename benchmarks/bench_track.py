@@ -211,7 +211,7 @@ def main(quick: bool = False, outdir=None) -> dict:
 
     outdir = Path(outdir) if outdir is not None else HERE / "results"
     outdir.mkdir(parents=True, exist_ok=True)
-    n_frames = 60 if quick else 300
+    n_frames = 20 if quick else 300
     with tempfile.TemporaryDirectory() as tmp:
         path, codec, pos, theta = _video(n_frames, tmp)
         rows = []
