@@ -7,7 +7,6 @@ machine, the versions, the date and the load average during that benchmark (:fun
 
 from __future__ import annotations
 
-import os
 import traceback
 from pathlib import Path
 

@@ -214,7 +214,7 @@ def expand_range(spec: dict, *, key: str = "range", source: str = "<string>") ->
     allowed = {"start", "stop", "num", "step", "spacing"}
     unknown = sorted(set(spec) - allowed)
     if unknown:
-        raise _err(source, f"{key}.{unknown[0]}", f"unknown range key (use start, stop and num or step, spacing)")
+        raise _err(source, f"{key}.{unknown[0]}", "unknown range key (use start, stop and num or step, spacing)")
     if "start" not in spec or "stop" not in spec:
         raise _err(source, key, "a range needs start and stop")
     start = _number(source, f"{key}.start", spec["start"])
