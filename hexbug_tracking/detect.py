@@ -30,12 +30,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .engine import resolve_engine
 from .errors import ParameterError
 
 #: Names of :mod:`hexbug_tracking.first_frame` that this module also serves (see ``__getattr__``).
 _FIRST_FRAME_NAMES = ("find_rings", "estimate_colors", "parse_color")
 
-__all__ = ["RingModel", "measure_rings", "to_gray", "is_black", "resolve_engine", "RAY_STEP_PX", "N_ANGLES",
+__all__ = ["RingModel", "measure_rings", "to_gray", "is_black", "RAY_STEP_PX", "N_ANGLES",
            *_FIRST_FRAME_NAMES]
 
 #: Radial step of the profile samples along each ray (pixels).
@@ -69,15 +70,6 @@ def __getattr__(name):
 
         return getattr(first_frame, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def resolve_engine(engine: str) -> str:
-    """``"auto"`` -> ``"numba"``; anything else but ``"numpy"`` / ``"numba"`` raises ParameterError."""
-    if engine == "auto":
-        return "numba"
-    if engine not in ("numpy", "numba"):
-        raise ParameterError(f"engine must be 'auto', 'numpy' or 'numba', got {engine!r}")
-    return engine
 
 
 @dataclass(frozen=True)
@@ -364,7 +356,8 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
     frame : (H, W, 3) uint8 BGR array or None
         Colour frame (for the marker); may be a grey (H, W) array if ``gray`` is None.
     gray : (H, W) uint8 or float32 array or None
-        Grey levels (computed from ``frame`` when None).
+        Grey levels; when None they come from ``frame`` (``engine="numba"`` with a uint8 BGR frame
+        reads them from the pixels it samples, without converting the whole frame; same values).
     centres : (N, 2) float array, pixels
         Starting guesses (e.g. last frame's centres); NaN rows are skipped. They must lie within
         ``model.margin`` of the true centres.
@@ -392,6 +385,10 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
         raise ParameterError(f"need n_angles >= 16 and iterations >= 1, got {n_angles}, {iterations}")
     engine = resolve_engine(engine)
     centres = np.asarray(centres, float).reshape(-1, 2)
+    if gray is None and engine == "numba" and _is_bgr8(frame):
+        from ._detect_numba import measure_numba  # reads grey levels from the colour pixels it samples
+
+        return measure_numba(np.ascontiguousarray(frame), None, centres, model, n_angles, iterations, polarity)
     if gray is None:
         gray = to_gray(frame)
     gray = np.ascontiguousarray(gray) if np.asarray(gray).dtype == np.uint8 else np.ascontiguousarray(gray, np.float32)
@@ -400,6 +397,10 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
 
         return measure_numba(frame, gray, centres, model, n_angles, iterations, polarity)
     return _measure_numpy(frame, gray, centres, model, n_angles, iterations, polarity)
+
+
+def _is_bgr8(frame) -> bool:
+    return isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
 
 
 def is_black(frame: np.ndarray, *, level: float = 8.0) -> bool:

@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.lattice import Ladder, SpringNetwork, normal_modes
 
@@ -160,9 +161,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     DirectFit
     """
     t0 = _time.perf_counter()
-    if engine not in ("auto", "numba", "numpy"):
-        raise ParameterError(f"engine must be 'auto', 'numba' or 'numpy', got {engine!r}")
-    engine = "numba" if engine == "auto" else engine
+    engine = resolve_engine(engine)
     if noise_correction not in ("auto", "on", "off"):
         raise ParameterError(f"noise_correction must be 'auto', 'on' or 'off', got {noise_correction!r}")
     if not (np.isfinite(dt) and dt > 0):

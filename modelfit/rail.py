@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError
 
 __all__ = [
@@ -37,22 +38,6 @@ __all__ = [
 #: Steps per block of pre-drawn normal numbers (bounds the memory of long runs).
 _BLOCK = 1 << 15
 _SCHEMES = ("euler", "heun")
-
-
-# ----------------------------------------------------------------------------- engines
-def _resolve_engine(engine):
-    if engine not in ("auto", "numpy", "numba"):
-        raise ParameterError(f"engine must be 'auto', 'numpy' or 'numba' (got {engine!r})")
-    if engine == "numpy":
-        return "numpy"
-    try:
-        import numba  # noqa: F401
-    except ImportError as exc:  # pragma: no cover - numba is a dependency
-        if engine == "numba":
-            raise ParameterError("engine='numba' asked for but numba is not installed; "
-                                 "use engine='numpy'") from exc
-        return "numpy"
-    return "numba"
 
 
 def _rail_numpy(x, th, a, b, c, d, amp, dt, heun, noise, nsteps, save_every, out_x, out_th,
@@ -237,7 +222,7 @@ def simulate_rail(pi, noise, *, omega1_sq=1.0, dt=1e-2, steps, save_every=1, the
         raise UnstableTimeStepError(
             f"dt={dt:g} violates the explicit stability bound dt * max(omega1_sq, Pi) < 2 "
             f"(here {dt * rate:g}); use dt < {2.0 / rate:g}")
-    eng = _resolve_engine(engine)
+    eng = resolve_engine(engine)
     nrep = 1 if replicas is None else int(replicas)
     if nrep < 1:
         raise ParameterError(f"replicas must be >= 1 (got {replicas!r})")
@@ -368,7 +353,7 @@ def integrate_coarse_mode(pi, noise, *, omega1_sq=1.0, t_max, dt=None, save_ever
         nsave = nsteps // save_every + 1
         out_u, out_m = np.empty(nsave), np.empty(nsave)
         out_u[0], out_m[0] = u0, m0
-        kern = _kernel(_resolve_engine(engine), "cg")
+        kern = _kernel(resolve_engine(engine), "cg")
         kern(float(u0), float(m0), p, w, d, float(dt), nsteps, int(save_every), out_u, out_m)
         return CoarseModeTrajectory(np.arange(nsave) * dt * save_every, out_u, out_m)
     if method not in ("RK45", "DOP853"):

@@ -21,9 +21,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError
 
-__all__ = ["Style", "render_frame", "frame_shapes", "draw_shapes", "spring_polylines", "resolve_engine",
+__all__ = ["Style", "render_frame", "frame_shapes", "draw_shapes", "spring_polylines",
            "DISC", "ANNULUS", "BOX", "POLYLINE"]
 
 #: Shape kinds of the shape table (column 0 of ``params``).
@@ -81,15 +82,6 @@ class Style:
     def ring_outer_px(self) -> float:
         """Outer radius of a ring (pixels)."""
         return self.ring_inner_px + self.ring_wall_px
-
-
-def resolve_engine(engine: str) -> str:
-    """``"auto"`` -> ``"numba"``; an unknown name raises :class:`ParameterError`."""
-    if engine == "auto":
-        return "numba"
-    if engine not in ("numba", "numpy"):
-        raise ParameterError(f"engine must be 'auto', 'numba' or 'numpy', got {engine!r}")
-    return engine
 
 
 # ----------------------------------------------------------------------------- geometry -> shapes

@@ -39,6 +39,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError, UnstableTimeStepError
 from hexbug_tracking.lattice import ZERO_MODE_TOL, FloppyModeWarning, SpringNetwork, dynamical_matrix
 
@@ -67,7 +68,6 @@ STABILITY_LIMIT = 2.0
 _STABILITY_RTOL = 1e-9
 _DENSE_EIG_MAX = 400
 _INTEGRATORS = ("euler", "heun")
-_ENGINES = ("auto", "numba", "numpy")
 
 
 @dataclass(frozen=True, eq=False)
@@ -198,12 +198,6 @@ def _force_arrays(network: SpringNetwork, matrix: sp.csr_matrix, mobile, *, nonl
     return forces
 
 
-def _resolve_engine(engine: str) -> str:
-    if engine not in _ENGINES:
-        raise ParameterError(f"engine must be one of {', '.join(_ENGINES)}, got {engine!r}")
-    return "numba" if engine == "auto" else engine
-
-
 def _generators(seed, n_runs: int, single: bool):
     if isinstance(seed, np.random.Generator):
         return [seed] if single else list(seed.spawn(n_runs))
@@ -289,7 +283,7 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     FloppyModeWarning
         The (mobile) network has zero modes: displacements along them are not bounded.
     """
-    engine = _resolve_engine(engine)
+    engine = resolve_engine(engine)
     if integrator not in _INTEGRATORS:
         raise ParameterError(f"integrator must be 'euler' or 'heun', got {integrator!r}")
     if not isinstance(network, SpringNetwork):
