@@ -30,16 +30,29 @@ _N_OUT = 15  # ok x y r_in r_out contrast n_points rms phi bx by mx my marker_we
 
 
 @nb.njit(cache=True, nogil=True)
+def _px(img, y, x):
+    """Grey level of pixel (y, x) of an (H, W, 1) grey or (H, W, 3) uint8 BGR image.
+
+    For BGR it is OpenCV's own 8-bit ``COLOR_BGR2GRAY`` (fixed point, 15 bits), so sampling the
+    colour frame gives exactly the values of the converted frame without converting all of it.
+    """
+    if img.shape[2] == 3:
+        return float((np.int64(img[y, x, 0]) * 3735 + np.int64(img[y, x, 1]) * 19235
+                      + np.int64(img[y, x, 2]) * 9798 + 16384) >> 15)
+    return float(img[y, x, 0])
+
+
+@nb.njit(cache=True, nogil=True)
 def _bil(g, x, y):
-    h, w = g.shape
+    h, w = g.shape[0], g.shape[1]
     x0 = math.floor(x)
     y0 = math.floor(y)
     if x0 < 0 or y0 < 0 or x0 > w - 2 or y0 > h - 2:
         return np.nan
     xi, yi = int(x0), int(y0)
     fx, fy = x - x0, y - y0
-    return (g[yi, xi] * (1 - fx) * (1 - fy) + g[yi, xi + 1] * fx * (1 - fy)
-            + g[yi + 1, xi] * (1 - fx) * fy + g[yi + 1, xi + 1] * fx * fy)
+    return (_px(g, yi, xi) * (1 - fx) * (1 - fy) + _px(g, yi, xi + 1) * fx * (1 - fy)
+            + _px(g, yi + 1, xi) * (1 - fx) * fy + _px(g, yi + 1, xi + 1) * fx * fy)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -259,29 +272,39 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
 
 @nb.njit(cache=True, nogil=True)
 def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, tol, has_marker, out):
-    h, w = g.shape
+    h, w = g.shape[0], g.shape[1]
     r_lim = r_in - 1.0
     x0, x1 = max(0, int(math.floor(cx - r_lim))), min(w - 1, int(math.ceil(cx + r_lim)))
     y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
     nx, ny = x1 - x0 + 1, y1 - y0 + 1
     if nx <= 0 or ny <= 0:
         return
+    colour = has_marker and has_colour
+    # one pass over the disc: body contrast (kept for the moments), its maximum, and the marker sums
     b = np.zeros((ny, nx))
-    vals = np.empty(nx * ny)
     n_in = 0
+    bmax = 0.0
+    s = msx = msy = 0.0
     for j in range(ny):
         for i in range(nx):
             dx, dy = x0 + i - cx, y0 + j - cy
             if dx * dx + dy * dy < r_lim * r_lim:
-                v = abs(sign * (g[y0 + j, x0 + i] - floor) - interior)
+                v = abs(sign * (_px(g, y0 + j, x0 + i) - floor) - interior)
                 b[j, i] = v
-                vals[n_in] = v
+                bmax = max(bmax, v)
                 n_in += 1
+                if colour:
+                    d2 = 0.0
+                    for ch in range(3):
+                        dd = np.float32(bgr[y0 + j, x0 + i, ch]) - np.float32(marker[ch])
+                        d2 += dd * dd
+                    mw = 1.0 - math.sqrt(d2) / tol
+                    if mw > 0:
+                        s += mw
+                        msx += mw * dx
+                        msy += mw * dy
     if n_in == 0:
         return
-    bmax = 0.0
-    for k in range(n_in):
-        bmax = max(bmax, vals[k])
     t0 = _BODY_THRESHOLD * bmax
     m0 = sx = sy = 0.0
     for j in range(ny):
@@ -310,25 +333,11 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
     out[9] = bx
     out[10] = by
     out[14] = math.hypot(m20 - m02, 2 * m11) / max(m20 + m02, 1e-12)
-    if has_marker and has_colour:
-        s = sx = sy = 0.0
-        for j in range(ny):
-            for i in range(nx):
-                dx, dy = x0 + i - cx, y0 + j - cy
-                if dx * dx + dy * dy < r_lim * r_lim:
-                    d2 = 0.0
-                    for ch in range(3):
-                        dd = np.float32(bgr[y0 + j, x0 + i, ch]) - np.float32(marker[ch])
-                        d2 += dd * dd
-                    mw = 1.0 - math.sqrt(d2) / tol
-                    if mw > 0:
-                        s += mw
-                        sx += mw * dx
-                        sy += mw * dy
+    if colour:
         out[13] = s
         if s > 0:
-            out[11] = sx / s
-            out[12] = sy / s
+            out[11] = msx / s
+            out[12] = msy / s
 
 
 @nb.njit(cache=True, nogil=True)
@@ -418,14 +427,25 @@ _KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", 
 
 
 def measure_numba(frame, gray, centres, model, n_angles, iterations, polarity):
-    """Same contract as :func:`hexbug_tracking.detect._measure_numpy`."""
+    """Same contract as :func:`hexbug_tracking.detect._measure_numpy`.
+
+    ``gray`` may be None for a uint8 BGR ``frame``: the kernel then reads grey levels straight from
+    the colour pixels it samples (identical to ``cv2.cvtColor(frame, COLOR_BGR2GRAY)``), which spares
+    converting the whole frame.
+    """
     has_colour = frame is not None and np.ndim(frame) == 3
     bgr = np.ascontiguousarray(frame) if has_colour else np.zeros((1, 1, 3), np.uint8)
     if bgr.dtype != np.uint8:
         bgr = np.clip(bgr, 0, 255).astype(np.uint8)
+    if gray is None:
+        if not (has_colour and frame.dtype == np.uint8 and frame.shape[2] == 3):
+            raise ValueError("measure_numba: gray=None needs a uint8 BGR frame")
+        img = bgr
+    else:
+        img = gray.reshape(gray.shape[0], gray.shape[1], 1)
     has_marker = model.marker is not None
     marker = np.asarray(model.marker if has_marker else (0.0, 0.0, 0.0), np.float64)
-    out = _measure_all(bgr, has_colour, gray, np.ascontiguousarray(centres, np.float64), float(model.r_in),
+    out = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64), float(model.r_in),
                        float(model.r_out), float(model.sign), float(model.contrast), float(model.floor),
                        float(model.margin), int(n_angles), int(iterations), bool(polarity), marker,
                        float(model.marker_tolerance), has_marker)

@@ -26,7 +26,7 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from .detect import RingModel, measure_rings, N_ANGLES
+from .detect import RingModel, measure_rings, N_ANGLES, to_gray
 from .errors import LatticeError
 from .first_frame import _circle_kernels
 
@@ -242,7 +242,10 @@ class SiteTracker:
         return self.last + v
 
     def step(self, frame: np.ndarray, gray: np.ndarray) -> dict:
-        """Measure every site on one frame; returns x, y, theta (NaN where not found) and found."""
+        """Measure every site on one frame; returns x, y, theta (NaN where not found) and found.
+
+        ``gray`` may be None: grey levels are then read from the uint8 BGR ``frame`` where needed.
+        """
         guess = np.where(self.found[:, None], self.predict(), np.nan)
         res = measure_rings(frame, gray, guess, self.model, n_angles=self.n_angles, iterations=self.iterations,
                             engine=self.engine)
@@ -287,12 +290,12 @@ class SiteTracker:
         cx, cy = self.last[i]
         reach = REACQUIRE_FRACTION * self.spacing if self.spacing > 0 else 2 * m.r_out
         half = int(math.ceil(reach + m.r_out + 3))
-        h, w = gray.shape
+        h, w = frame.shape[:2] if gray is None else gray.shape
         x0, y0 = max(0, int(cx) - half), max(0, int(cy) - half)
         x1, y1 = min(w, int(cx) + half + 1), min(h, int(cy) + half + 1)
         if x1 - x0 < 8 or y1 - y0 < 8:
             return None
-        patch = np.ascontiguousarray(gray[y0:y1, x0:x1])
+        patch = np.ascontiguousarray(gray[y0:y1, x0:x1]) if gray is not None else to_gray(frame[y0:y1, x0:x1])
         gx = cv2.Sobel(patch, cv2.CV_32F, 1, 0, ksize=3)
         gy = cv2.Sobel(patch, cv2.CV_32F, 0, 1, ksize=3)
         kx, ky = self._kernels

@@ -25,6 +25,7 @@ import pandas as pd
 from . import __version__
 from .cli import progress as _progress
 from .detect import N_ANGLES, RingModel, is_black, measure_rings, to_gray
+from .engine import resolve_engine
 from .first_frame import find_rings, parse_color
 from .errors import ParameterError, VideoError
 from .link import SiteTracker, assign_lattice, resolve_heading
@@ -38,9 +39,11 @@ DEFAULT_CHUNK = 500
 _MANIFEST = "manifest.json"
 
 
-def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8):
-    """Yield (i, frame, gray) from a background thread that decodes and converts to grey levels.
+def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8, gray: bool = True):
+    """Yield (i, frame, gray) from a background thread that decodes (and converts to grey levels).
 
+    With ``gray=False`` the grey item is None for uint8 BGR frames: the compiled ring kernel reads
+    grey levels from the few colour pixels it samples, so the whole-frame conversion is skipped.
     The reader's error (e.g. a truncated file) is re-raised in order, after the frames before it.
     """
     q: queue.Queue = queue.Queue(maxsize=depth)
@@ -49,7 +52,8 @@ def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8):
     def work():
         try:
             for i, frame in source.frames(first, last):
-                item = (i, frame, to_gray(frame))
+                g = to_gray(frame) if gray or not (frame.ndim == 3 and frame.dtype == np.uint8) else None
+                item = (i, frame, g)
                 while not stop.is_set():
                     try:
                         q.put(item, timeout=0.1)
@@ -241,7 +245,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                 start = int(state["next_frame"])
             else:
                 start = int(manifest["start_frame"])
-        frames_iter = _prefetch(src, start, last_)
+        frames_iter = _prefetch(src, start, last_, gray=resolve_engine(engine) != "numba")
         rows: list[dict] = []
         n_total = last_ - int(first) + 1
         bar = _progress(total=n_total, desc="hexbug track", disable=None if progress else True)
