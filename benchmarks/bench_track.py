@@ -13,11 +13,12 @@ Side by side, in one run on the same file:
 - ``decode``: ``cv2.VideoCapture.read`` alone, frames per second;
 - ``hexbug``: :func:`hexbug_tracking.track.track_video`, decoding included, frames per second
   (``fps_steady`` leaves out the one-off first-frame ring search), position and polarity RMSE;
-- ``trackpy``: what a user would write: ``trackpy.locate`` on every grey frame (diameter = ring
-  diameter), ``trackpy.link`` (memory 3), features assigned to nodes by nearest first-frame
-  position, and the body axis from ``cv2.moments`` of the thresholded body inside each ring; its
-  polarity error is axial (modulo 180 degrees: the moments do not tell head from tail), ours is
-  reported both ways.
+- ``trackpy``: what a user would write around trackpy, reasonably tuned (:func:`trackpy_run`):
+  each grey frame convolved with a ring template (ring radii known), ``trackpy.locate`` on the
+  response (diameter 11 px, minmass from frame 0), ``trackpy.link`` (memory 3), tracks assigned to
+  nodes by nearest first-frame position, and the body axis from ``cv2.moments`` of the thresholded
+  body inside each ring; its polarity error is axial (modulo 180 degrees: the moments do not tell
+  head from tail), ours is reported both ways.
 
 Then the accuracy-vs-time curve of the tracker's own knobs on the decoded frames in memory:
 rays per ring (``n_angles``), ray-casting passes (``iterations``), reach of the rays
@@ -104,29 +105,65 @@ def hexbug_run(path, n, **kw):
             t["theta"].to_numpy().reshape(shape))
 
 
-def trackpy_run(path, pos0, r_in, r_out):
+def ring_filter(r_in, r_out):
+    """Zero-mean annulus template (ring wall = +, the rest of its disc = -), |sum| = 1.
+
+    Convolving a frame with it turns each ring into one sharp peak at its centre (the springs, the
+    Hexbug and an illumination gradient give little response), which is what trackpy.locate needs.
+    """
+    h = int(np.ceil(r_out + 4))
+    yy, xx = np.mgrid[-h:h + 1, -h:h + 1]
+    rr = np.hypot(xx, yy)
+    k = ((rr >= r_in) & (rr <= r_out)).astype(np.float32)
+    disc = rr <= h
+    k[disc] -= k[disc].mean()
+    k[~disc] = 0.0
+    return k / np.abs(k).sum()
+
+
+#: trackpy baseline settings (see ``trackpy_run``).
+TRACKPY = {"diameter": 11, "link_memory": 3, "minmass_fraction": 0.5}
+
+
+def trackpy_run(path, pos0, r_in, r_out, sign=1):
+    """What a user would write around trackpy, reasonably tuned (settings in ``TRACKPY``).
+
+    Each grey frame (inverted for dark rings, ``sign = -1``) is convolved with the ring template of
+    :func:`ring_filter` (ring radii as given to the user: those the tracker found on frame 0), and
+    ``trackpy.locate`` finds the peaks (diameter 11 px: the peak's width, separation = r_out, no
+    bandpass since the template already removes the background; minmass = half the mass of the
+    24th strongest peak of frame 0). ``trackpy.link`` (search range r_in, memory 3) joins them;
+    tracks are assigned to nodes by their nearest first-frame true position (so identities are
+    as good as they can be), and the body axis comes from ``cv2.moments`` of the thresholded body
+    inside each ring (axial: the moments do not tell head from tail). A locate straight on the raw
+    grey frame with diameter = ring diameter puts the features on the ring walls, 20-30 px off.
+    """
     import trackpy as tp
 
     tp.quiet()
-    diameter = int(2 * r_out) | 1
+    kernel = ring_filter(r_in, r_out)
     cap = cv2.VideoCapture(str(path))
     feats, grays = [], []
     t0 = time.perf_counter()
     i = 0
+    minmass = None
     while True:
         ok, frame = cap.read()
         if not ok:
             break
         gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-        if i == 0:  # minmass from the first frame: half the mass of the 24th brightest feature
-            f0 = tp.locate(gray, diameter, engine="numba")
-            minmass = 0.5 * np.sort(f0["mass"].to_numpy())[-24]
-        f = tp.locate(gray, diameter, minmass=minmass, engine="numba")
+        img = gray.astype(np.float32) if sign > 0 else 255.0 - gray.astype(np.float32)
+        resp = np.clip(cv2.filter2D(img, -1, kernel), 0, None)
+        if minmass is None:
+            f0 = tp.locate(resp, TRACKPY["diameter"], separation=int(r_out), preprocess=False, engine="numba")
+            minmass = TRACKPY["minmass_fraction"] * np.sort(f0["mass"].to_numpy())[-24]
+        f = tp.locate(resp, TRACKPY["diameter"], separation=int(r_out), minmass=minmass, preprocess=False,
+                      engine="numba")
         f["frame"] = i
         feats.append(f)
         grays.append(gray)
         i += 1
-    linked = tp.link(pd.concat(feats, ignore_index=True), search_range=r_in, memory=3)
+    linked = tp.link(pd.concat(feats, ignore_index=True), search_range=r_in, memory=TRACKPY["link_memory"])
     n = i
     first = linked[linked.frame == 0]
     d = np.hypot(first.x.to_numpy()[:, None] - pos0[None, :, 0], first.y.to_numpy()[:, None] - pos0[None, :, 1])
@@ -233,7 +270,7 @@ def main(quick: bool = False, outdir=None) -> dict:
 
         with _nullcap(path) as frame0:
             model = find_rings(frame0, n_expected=24).attrs["model"]
-        t_tp, n_tp, xt, yt, tht = trackpy_run(path, pos[0], model.r_in, model.r_out)
+        t_tp, n_tp, xt, yt, tht = trackpy_run(path, pos[0], model.r_in, model.r_out, model.sign)
         rmse_t, _, found_t = _errors(xt, yt, tht, pos, theta)
         th_ax_t = _errors(xt, yt, tht, pos, theta, axial=True)[1]
         rows.append({"pipeline": "trackpy", "codec": codec, "frames": n_tp, "fps": n_tp / t_tp, "fps_steady": n_tp / t_tp,
