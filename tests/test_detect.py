@@ -91,6 +91,19 @@ def test_engines_agree(clean):
         np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-3, err_msg=k)
 
 
+
+def test_colour_sampling_equals_grey_frame(clean):
+    """engine="numba" with gray=None reads grey levels from the BGR pixels it samples; it must give
+    exactly what the converted frame gives (OpenCV's own fixed-point BGR2GRAY), noise included."""
+    name, kw, frames, pos, theta = clean
+    model = find_rings(frames[0], n_expected=8).attrs["model"]
+    noisy = np.clip(frames[1] + np.random.default_rng(3).normal(0, 20, frames[1].shape), 0, 255).astype(np.uint8)
+    a = measure_rings(noisy, to_gray(noisy), pos[1] + 0.7, model, engine="numba")
+    b = measure_rings(noisy, None, pos[1] + 0.7, model, engine="numba")
+    assert a["ok"].sum() >= 6
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+
 HARD_CASES = {
     "inverted_noise_blur": dict(contrast="dark_on_light", effects=[{"type": "gaussian_blur", "sigma_px": 1.2},
                                                                    {"type": "sensor_noise", "sigma": 5.0}]),
