@@ -282,6 +282,7 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
     colour = has_marker and has_colour
     # one pass over the disc: body contrast (kept for the moments), its maximum, and the marker sums
     b = np.zeros((ny, nx))
+    tol2 = (tol * (1.0 + 1e-6)) ** 2
     n_in = 0
     bmax = 0.0
     s = msx = msy = 0.0
@@ -298,11 +299,12 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
                     for ch in range(3):
                         dd = np.float32(bgr[y0 + j, x0 + i, ch]) - np.float32(marker[ch])
                         d2 += dd * dd
-                    mw = 1.0 - math.sqrt(d2) / tol
-                    if mw > 0:
-                        s += mw
-                        msx += mw * dx
-                        msy += mw * dy
+                    if d2 < tol2:  # (cheap pre-test, a little wider than mw > 0: same sums, fewer roots)
+                        mw = 1.0 - math.sqrt(d2) / tol
+                        if mw > 0:
+                            s += mw
+                            msx += mw * dx
+                            msy += mw * dy
     if n_in == 0:
         return
     t0 = _BODY_THRESHOLD * bmax
