@@ -10,7 +10,8 @@ else as mp4v (MPEG-4 part 2; this OpenCV build has no H.264 encoder).
 
 Side by side, in one run on the same file:
 
-- ``decode``: ``cv2.VideoCapture.read`` alone, frames per second;
+- ``decode``: ``cv2.VideoCapture.read`` alone, frames per second (best of the runs before the tracker
+  and of one run right before each timed tracker run, so both see the same machine load);
 - ``hexbug``: :func:`hexbug_tracking.track.track_video`, decoding included, frames per second
   (``fps_steady`` leaves out the one-off first-frame ring search), position and polarity RMSE;
 - ``trackpy``: what a user would write around trackpy, reasonably tuned (:func:`trackpy_run`):
@@ -69,9 +70,9 @@ def _errors(x, y, th, pos, theta, axial=False):
             float(ok.mean()))
 
 
-def decode_fps(path):
+def decode_fps(path, repeats=REPEATS):
     best = 0.0
-    for _ in range(REPEATS):
+    for _ in range(repeats):
         cap = cv2.VideoCapture(str(path))
         t0 = time.perf_counter()
         n = 0
@@ -95,14 +96,16 @@ def hexbug_run(path, n, **kw):
         track_video(path, width=2, length=12, last=0, progress=False, **kw)
         t_init = min(t_init, time.perf_counter() - t0)
     t_all = np.inf
-    for _ in range(REPEATS):
+    fps_dec = 0.0
+    for _ in range(REPEATS):  # decode alone right before each run: both see the same machine load
+        fps_dec = max(fps_dec, decode_fps(path, repeats=1)[0])
         t0 = time.perf_counter()
         table = track_video(path, width=2, length=12, progress=False, **kw)
         t_all = min(t_all, time.perf_counter() - t0)
     t = table.sort_values(["frame", "node"])
     shape = (n, 24)
     return (t_all, t_init, t["x"].to_numpy().reshape(shape), t["y"].to_numpy().reshape(shape),
-            t["theta"].to_numpy().reshape(shape))
+            t["theta"].to_numpy().reshape(shape), fps_dec)
 
 
 def ring_filter(r_in, r_out):
@@ -253,11 +256,12 @@ def main(quick: bool = False, outdir=None) -> dict:
         path, codec, pos, theta = _video(n_frames, tmp)
         rows = []
         fps_dec, n = decode_fps(path)
+        t_all, t_init, x, y, th, fps_dec_inter = hexbug_run(path, n)
+        fps_dec = max(fps_dec, fps_dec_inter)
         rows.append({"pipeline": "decode", "codec": codec, "frames": n, "fps": fps_dec, "fps_steady": fps_dec,
                      "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
                      "load_avg_1min": os.getloadavg()[0]})
         print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
-        t_all, t_init, x, y, th = hexbug_run(path, n)
         rmse, th_rmse, found = _errors(x, y, th, pos, theta)
         th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
         steady = (n - 1) / max(t_all - t_init, 1e-9)
