@@ -48,17 +48,13 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 
 
 def _video(n_frames, tmp):
-    from _scenes import ffmpeg_exe, ladder_video, write_h264, write_video
+    from _scenes import ladder_video, write_h264
 
     eff = [{"type": "gaussian_blur", "sigma_px": 1.0}, {"type": "illumination_gradient", "strength": 0.3},
            {"type": "sensor_noise", "sigma": 3.0}]
     frames, pos, theta, vis = ladder_video(n_frames=n_frames, width=2, length=12, resolution=(1920, 1080),
                                            px_per_cm=15.0, rotation_deg=5.0, effects=eff, seed=1, amplitude_px=8.0)
-    if ffmpeg_exe() is not None:
-        path, codec = write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264"
-    else:
-        path, codec = write_video(frames, Path(tmp) / "bench.mp4", codec="mp4v"), "mp4v"
-    return path, codec, pos, theta
+    return write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264", pos, theta
 
 
 def _errors(x, y, th, pos, theta, axial=False):
@@ -196,7 +192,7 @@ def trackpy_run(path, pos0, r_in, r_out, sign=1):
 def knobs(path, pos, theta, n_frames):
     """Accuracy vs time of the tracker's knobs, frames decoded once into memory."""
     from hexbug_tracking.detect import find_rings, to_gray
-    from hexbug_tracking.link import SiteTracker, assign_lattice, resolve_heading
+    from hexbug_tracking.link import SiteTracker, assign_lattice
     from hexbug_tracking.video import open_source
 
     with open_source(path) as src:

@@ -79,22 +79,9 @@ def write_folder(frames, folder, *, ext="png"):
     return folder
 
 
-def ffmpeg_exe():
-    """The ffmpeg binary shipped by imageio-ffmpeg, or None (then H.264 tests are skipped)."""
-    try:
-        import imageio_ffmpeg
-    except ImportError:
-        return None
-    return imageio_ffmpeg.get_ffmpeg_exe()
+def write_h264(frames, path, *, fps=30.0, crf=18):
+    """Encode (T, H, W, 3) uint8 BGR frames as H.264 with the suite's own writer (:mod:`modelfit.h264`)."""
+    from modelfit.h264 import write_h264 as _write_h264
 
-
-def write_h264(frames, path, *, fps=30.0, crf=18, preset="veryfast"):
-    """Encode (T, H, W, 3) uint8 BGR frames as H.264 (libx264, yuv420p) with the ffmpeg binary."""
-    import subprocess
-
-    exe = ffmpeg_exe()
     h, w = frames.shape[1:3]
-    cmd = [exe, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "bgr24", "-s", f"{w}x{h}", "-r", str(fps),
-           "-i", "-", "-c:v", "libx264", "-preset", preset, "-crf", str(crf), "-pix_fmt", "yuv420p", str(path)]
-    subprocess.run(cmd, input=np.ascontiguousarray(frames).tobytes(), check=True)
-    return Path(path)
+    return _write_h264(list(frames), path, size=(w, h), fps=fps, crf=crf)

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from _scenes import ffmpeg_exe, ladder_video, write_folder, write_h264, write_video
+from _scenes import ladder_video, write_folder, write_h264, write_video
 from hexbug_tracking.track import track_video
 from hexbug_tracking.tracks import read_tracks
 from hexbug_tracking.video import ArraySource, TruncatedVideoError
@@ -262,7 +262,6 @@ def test_clean_1280x720(seed, contrast, px_per_cm, res):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(ffmpeg_exe() is None, reason="needs imageio-ffmpeg for an H.264 encoder")
 @pytest.mark.parametrize("seed", [3, 4])
 def test_camera_like_1920x1080_h264(tmp_path, seed):
     eff = [{"type": "gaussian_blur", "sigma_px": 1.0}, {"type": "illumination_gradient", "strength": 0.3},
