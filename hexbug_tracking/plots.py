@@ -13,7 +13,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 __all__ = ["plot_polarizations", "plot_mode_projections", "plot_psd", "plot_mode_shapes", "plot_analysis",
-           "KIND_COLORS", "M_PERP_COLOR", "M_PAR_COLOR"]
+           "KIND_COLORS", "M_PERP_COLOR", "M_PAR_COLOR", "axes_or_new"]
 
 #: Mode-geometry colours of the paper's colour bar.
 KIND_COLORS = {"transverse": "#f2c600", "longitudinal": "#1f5fbf"}
@@ -21,7 +21,8 @@ M_PERP_COLOR = "#d62728"
 M_PAR_COLOR = "black"
 
 
-def _axes(ax, figsize=(6.4, 3.2)):
+def axes_or_new(ax, figsize=(6.4, 3.2)):
+    """``ax`` itself, or the Axes of a new constrained-layout Figure of ``figsize`` (inches) when None."""
     if ax is None:
         fig = Figure(figsize=figsize, layout="constrained")
         ax = fig.add_subplot()
@@ -44,7 +45,7 @@ def plot_polarizations(time, M_par, M_perp, *, n_nodes: int, time_unit: str = "s
     -------
     matplotlib Axes
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     band = 1 / np.sqrt(n_nodes)
     ax.axhspan(-band, band, color="0.85", lw=0, zorder=0, label=r"$\pm 1/\sqrt{N}$")
     ax.plot(time, M_par, color=M_PAR_COLOR, lw=0.8, label=r"$M_\parallel$")
@@ -81,7 +82,7 @@ def plot_mode_projections(mean_square, kind, *, n_nodes: int, ax=None, label: st
     -------
     matplotlib Axes
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     ms = np.asarray(mean_square, dtype=float)
     k = np.arange(1, len(ms) + 1)
     colors = [KIND_COLORS.get(str(c), "0.5") for c in kind]
@@ -122,7 +123,7 @@ def plot_psd(frequency, psd, *, peak=None, frequency_unit: str = "Hz", ax=None):
     -------
     matplotlib Axes
     """
-    ax = _axes(ax)
+    ax = axes_or_new(ax)
     f, p = np.asarray(frequency), np.asarray(psd)
     ok = (f > 0) & (p > 0)
     ax.loglog(f[ok], p[ok], color=M_PERP_COLOR, lw=1)

@@ -20,7 +20,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from hexbug_tracking.lattice import Ladder, normal_modes
-from hexbug_tracking.plots import KIND_COLORS, M_PERP_COLOR
+from hexbug_tracking.plots import KIND_COLORS, M_PERP_COLOR, axes_or_new
 from hexbug_tracking.spectrum import welch_psd
 
 __all__ = ["plot_spectrum_comparison", "plot_mode_comparison", "plot_histogram_comparison",
@@ -29,11 +29,8 @@ __all__ = ["plot_spectrum_comparison", "plot_mode_comparison", "plot_histogram_c
 MODEL_COLOR = "#2c7fb8"
 
 
-def _axes(ax, figsize=(5.2, 3.6)):
-    if ax is None:
-        fig = Figure(figsize=figsize, layout="constrained")
-        ax = fig.add_subplot()
-    return ax
+def _axes(ax):
+    return axes_or_new(ax, figsize=(5.2, 3.6))
 
 
 def _time_unit(result) -> str:
