@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from .detect import RAY_STEP_PX, RingModel, _bilinear, measure_rings, to_gray
+from .detect import RAY_STEP_PX, RingModel, measure_rings, to_gray
 from .errors import ParameterError, VideoError
 
 __all__ = ["find_rings", "estimate_colors", "parse_color"]
@@ -94,48 +94,88 @@ def _peaks(resp: np.ndarray, r: float, threshold: float) -> np.ndarray:
     return np.column_stack([xs[order], ys[order], resp[ys, xs][order]])
 
 
-def _radial_profile(gray, cx, cy, radii, n_angles=64):
+def _sample(gray32, x, y):
+    """Bilinear grey levels of a float32 image at float coordinates (any shape); NaN off the image.
+
+    ``cv2.remap`` (coordinates to 1/32 pixel): plenty for the first frame's coarse steps, which
+    the ring fit refines, and many times faster than indexing.
+    """
+    shape = np.shape(x)
+    mx = np.asarray(x, np.float32).reshape(-1, shape[-1] if len(shape) else 1)
+    my = np.asarray(y, np.float32).reshape(mx.shape)
+    out = cv2.remap(gray32, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return out.reshape(shape)
+
+
+def _radial_profiles(gray32, centres, radii, n_angles=64):
+    """Median grey level at each of ``radii`` about each of ``centres``: (N, len(radii)) array."""
     a = np.linspace(0, 2 * np.pi, n_angles, endpoint=False)
-    x = cx + radii[None, :] * np.cos(a)[:, None]
-    y = cy + radii[None, :] * np.sin(a)[:, None]
-    return np.nanmedian(_bilinear(gray, x, y), axis=0)
+    x = centres[:, 0, None, None] + radii[None, None, :] * np.cos(a)[None, :, None]
+    y = centres[:, 1, None, None] + radii[None, None, :] * np.sin(a)[None, :, None]
+    return np.nanmedian(_sample(gray32, x, y), axis=1)
 
 
-def _coarse_centre(gray, cx, cy, r_guess, n_angles=64):
-    """Centre (to ~0.5 px) of the circle through the outermost strong edge on rays from (cx, cy)."""
+def _circle_fit(px, py, keep):
+    """Algebraic circle fits, one per row of the (N, K) points where ``keep``: centres (N,), radii (N,).
+
+    Least squares of ``x^2 + y^2 = a x + b y + c`` by its normal equations (coordinates relative to
+    the first point of each row, for conditioning).
+    """
+    ox, oy = px[:, :1], py[:, :1]
+    x, y, w = px - ox, py - oy, keep.astype(float)
+    cols = (x, y, np.ones_like(x))
+    rhs = x * x + y * y
+    M = np.array([[(w * u * v).sum(axis=1) for v in cols] for u in cols]).transpose(2, 0, 1)
+    v = np.array([(w * u * rhs).sum(axis=1) for u in cols]).T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.abs(np.linalg.det(M)) > 0
+        sol = np.full((len(M), 3), np.nan)
+        sol[ok] = np.linalg.solve(M[ok], v[ok][..., None])[..., 0]
+    cx, cy = sol[:, 0] / 2, sol[:, 1] / 2
+    r = np.sqrt(np.maximum(sol[:, 2] + cx ** 2 + cy ** 2, 0.0))
+    return cx + ox[:, 0], cy + oy[:, 0], r
+
+
+def _coarse_centres(gray32, centres, r_guess, n_angles=64):
+    """Centres (to ~0.5 px) of the circles through the outermost strong edge on rays from each of ``centres``.
+
+    Up to three passes, each casting rays from the last centre; a candidate whose fit fails or jumps
+    further than half a ring radius keeps the centre it had.
+    """
     radii = np.arange(0.6 * r_guess, 1.2 * r_guess, RAY_STEP_PX)
     a = 2 * np.pi * np.arange(n_angles) / n_angles
-    ca, sa = np.cos(a), np.sin(a)
+    ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
+    c = np.array(centres, float).reshape(-1, 2)
+    active = np.ones(len(c), bool)
     for _ in range(3):
-        P = _bilinear(gray, cx + radii[None, :] * ca[:, None], cy + radii[None, :] * sa[:, None])
-        ok_ray = np.all(np.isfinite(P), axis=1)
-        if ok_ray.sum() < 8:
-            return cx, cy
-        dP = np.abs(np.diff(P[ok_ray], axis=1))
-        strong = dP > 0.5 * dP.max(axis=1, keepdims=True)
-        j = dP.shape[1] - 1 - np.argmax(strong[:, ::-1], axis=1)
-        r_e = 0.5 * (radii[j] + radii[j + 1])
-        px, py = cx + r_e * ca[ok_ray], cy + r_e * sa[ok_ray]
-        keep = np.ones(len(px), bool)
-        for _ in range(3):
-            A = np.column_stack([px[keep], py[keep], np.ones(keep.sum())])
-            b = px[keep] ** 2 + py[keep] ** 2
-            sol = np.linalg.lstsq(A, b, rcond=None)[0]
-            ncx, ncy = sol[0] / 2, sol[1] / 2
-            rr = math.sqrt(max(sol[2] + ncx ** 2 + ncy ** 2, 0.0))
-            res = np.hypot(px - ncx, py - ncy) - rr
-            mad = 1.4826 * np.median(np.abs(res[keep] - np.median(res[keep])))
-            new = np.abs(res - np.median(res[keep])) <= max(3 * mad, 0.5)
-            if new.sum() < 8:
-                break
-            keep = new
-        if not (np.isfinite(ncx) and np.isfinite(ncy)) or math.hypot(ncx - cx, ncy - cy) > 0.5 * r_guess:
-            return cx, cy
-        done = math.hypot(ncx - cx, ncy - cy) < 0.3
-        cx, cy = ncx, ncy
-        if done:
+        idx = np.flatnonzero(active)
+        if not len(idx):
             break
-    return cx, cy
+        cx, cy = c[idx, 0, None, None], c[idx, 1, None, None]
+        P = _sample(gray32, cx + radii * ca, cy + radii * sa)  # (n, rays, radii)
+        ok_ray = np.all(np.isfinite(P), axis=2)
+        dP = np.abs(np.diff(np.where(ok_ray[..., None], P, 0.0), axis=2))
+        strong = dP > 0.5 * dP.max(axis=2, keepdims=True)
+        j = dP.shape[2] - 1 - np.argmax(strong[..., ::-1], axis=2)
+        r_e = 0.5 * (radii[j] + radii[j + 1])
+        px, py = cx[..., 0] + r_e * ca[:, 0], cy[..., 0] + r_e * sa[:, 0]
+        keep = ok_ray.copy()
+        for _ in range(3):  # fit, then drop the points off the circle (robustly), twice more
+            ncx, ncy, rr = _circle_fit(px, py, keep)
+            res = np.hypot(px - ncx[:, None], py - ncy[:, None]) - rr[:, None]
+            kept = np.where(keep, res, np.nan)
+            med = np.nanmedian(kept, axis=1)[:, None]
+            mad = 1.4826 * np.nanmedian(np.abs(kept - med), axis=1)[:, None]
+            new = ok_ray & (np.abs(res - med) <= np.maximum(3 * mad, 0.5))
+            enough = new.sum(axis=1) >= 8
+            keep = np.where(enough[:, None], new, keep)
+            if not enough.any():
+                break
+        shift = np.hypot(ncx - c[idx, 0], ncy - c[idx, 1])
+        moved = (ok_ray.sum(axis=1) >= 8) & np.isfinite(shift) & (shift <= 0.5 * r_guess)
+        c[idx[moved]] = np.column_stack([ncx, ncy])[moved]
+        active[idx] = moved & (shift >= 0.3)
+    return c
 
 
 def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_px: float | None = None,
@@ -173,7 +213,7 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     """
     if contrast not in ("auto", "dark", "light"):
         raise ParameterError(f"contrast must be 'auto', 'dark' or 'light', got {contrast!r}")
-    gray_full = to_gray(frame)
+    gray_full = to_gray(frame).astype(np.float32, copy=False)
     h_full, w_full = gray_full.shape
     x0 = y0 = 0
     gray = gray_full
@@ -183,26 +223,62 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
             raise ParameterError(f"roi {tuple(roi)} does not lie inside the {w_full} x {h_full} frame")
         gray = gray_full[y0:y0 + rh, x0:x0 + rw]
     scales = _candidate_scales(gray.shape, ring_radius_px)
-    pyramid = [gray.astype(np.float32)]
-    grads = []
-    for level in range(max(s[0] for s in scales) + 1):
-        if level > 0:
-            pyramid.append(cv2.pyrDown(pyramid[-1]))
-        g = pyramid[level]
-        gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
-        gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
-        grads.append((gx, gy))
-    results = []
-    for level, r in scales:
-        kx, ky = _circle_kernels(r)
-        gx, gy = grads[level]
-        resp = np.abs(cv2.filter2D(gx, -1, kx, borderType=cv2.BORDER_CONSTANT)
-                      + cv2.filter2D(gy, -1, ky, borderType=cv2.BORDER_CONSTANT))
-        peaks = _peaks(resp, r, 0.0)
-        k = n_expected if n_expected else max(1, min(len(peaks), 4))
-        top = peaks[:k, 2]
-        score = float(np.median(top)) if len(top) >= k else 0.0
-        results.append((level, r, score, peaks))
+    scan = _ScaleScan(gray, n_expected)
+    # The coarse pyramid levels first: the fine ones cost nearly all the time (level 0 has the full
+    # frame's pixels) and are needed only for small rings. When the coarse scan finds exactly the
+    # expected number of rings it is the answer; otherwise every scale is scanned.
+    coarse = [s for s in scales if s[0] >= _FAST_MIN_LEVEL]
+    if n_expected and coarse and len(coarse) < len(scales):
+        try:
+            df = _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in coarse], n_expected,
+                                      contrast, marker_color, source)
+        except VideoError:
+            df = None
+        if df is not None and len(df) == n_expected:
+            return df
+    return _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in scales], n_expected, contrast,
+                                marker_color, source)
+
+
+#: Lowest pyramid level of the first, fast scale scan (rings of outer radius >= 20 px are seen there).
+_FAST_MIN_LEVEL = 2
+
+
+class _ScaleScan:
+    """Circle response of an image at (pyramid level, radius): ``scan(level, r)`` gives
+    ``(level, r, score, peaks)``, score being the median of the ``n_expected`` strongest peaks (4
+    if not known). Pyramid levels, gradients and responses are computed once, when first asked for.
+    """
+
+    def __init__(self, gray, n_expected):
+        self._levels = [np.asarray(gray, np.float32)]
+        self._grads = {}
+        self._done = {}
+        self.n_expected = n_expected
+
+    def _gradients(self, level):
+        if level not in self._grads:
+            while len(self._levels) <= level:
+                self._levels.append(cv2.pyrDown(self._levels[-1]))
+            g = self._levels[level]
+            self._grads[level] = (cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3))
+        return self._grads[level]
+
+    def __call__(self, level, r):
+        if (level, r) not in self._done:
+            kx, ky = _circle_kernels(r)
+            gx, gy = self._gradients(level)
+            resp = np.abs(cv2.filter2D(gx, -1, kx, borderType=cv2.BORDER_CONSTANT)
+                          + cv2.filter2D(gy, -1, ky, borderType=cv2.BORDER_CONSTANT))
+            peaks = _peaks(resp, r, 0.0)
+            k = self.n_expected if self.n_expected else max(1, min(len(peaks), 4))
+            top = peaks[:k, 2]
+            self._done[level, r] = (level, r, float(np.median(top)) if len(top) >= k else 0.0, peaks)
+        return self._done[level, r]
+
+
+def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, contrast, marker_color, source):
+    """The rings at the best of the scanned scales ``results`` (from :class:`_ScaleScan`)."""
     best = max(s[2] for s in results)
     if not best > 0:
         raise VideoError(f"{source}: no ring found (the frame has no circular edges)")
@@ -216,14 +292,14 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     level, r, score, peaks = max(good, key=lambda s: s[1] * 2 ** s[0])
     f = 2 ** level
     strong = peaks[peaks[:, 2] >= 0.3 * score]
-    centres = strong[:, :2] * f + (f - 1) / 2.0 + np.array([x0, y0])
+    centres = strong[:, :2] * f + (f - 1) / 2.0 + np.asarray(offset, float)
     r_guess = r * f
     # Coarse centres from the outermost strong edge on each ray, then contrast and radii from the
     # median radial profile about them.
-    centres = np.array([_coarse_centre(gray_full, cx, cy, r_guess) for cx, cy in centres]).reshape(-1, 2)
+    centres = _coarse_centres(gray_full, centres, r_guess)
     radii = np.arange(0.4 * r_guess, 1.5 * r_guess, RAY_STEP_PX)
-    floor = float(np.median(gray))
-    profiles = np.array([_radial_profile(gray_full, cx, cy, radii) for cx, cy in centres]) - floor
+    floor = float(np.median(gray[::4, ::4]))  # (a 1/16 sample: the same level, 16 times faster)
+    profiles = _radial_profiles(gray_full, centres, radii) - floor
     # the ring model comes from the strongest candidates (as many as there are rings, if known)
     main = np.zeros(len(strong), bool)
     main[:n_expected if n_expected else max(1, int((strong[:, 2] >= 0.7 * score).sum()))] = True
@@ -255,10 +331,10 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     df = pd.DataFrame({"x": res["x"][ok], "y": res["y"][ok], "score": scores[ok], "r_in": res["r_in"][ok],
                        "r_out": res["r_out"][ok], "contrast": res["contrast"][ok]})
     # Rings are disjoint: drop duplicates closer than a ring diameter (keep the stronger).
+    xy = df[["x", "y"]].to_numpy(float)
     keep_idx = []
     for i in np.argsort(-df["score"].to_numpy()):
-        p = df.iloc[i][["x", "y"]].to_numpy(float)
-        if all(np.hypot(*(p - df.iloc[j][["x", "y"]].to_numpy(float))) > 1.5 * model.r_out for j in keep_idx):
+        if all(math.hypot(*(xy[i] - xy[j])) > 1.5 * model.r_out for j in keep_idx):
             keep_idx.append(i)
     df = df.iloc[sorted(keep_idx)].reset_index(drop=True)
     if len(df):
