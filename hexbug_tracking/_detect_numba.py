@@ -56,6 +56,41 @@ def _bil(g, x, y):
 
 
 @nb.njit(cache=True, nogil=True)
+def _median_inplace(a, n):
+    """Median of ``a[:n]`` (as ``np.median``), reordering ``a[:n]``; allocation-free quickselect."""
+    k = n // 2
+    lo, hi = 0, n - 1
+    while lo < hi:
+        mid = (lo + hi) // 2  # median-of-three pivot, moved to hi
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[mid] < a[hi]:
+            a[mid], a[hi] = a[hi], a[mid]
+        pivot = a[hi]
+        store = lo
+        for i in range(lo, hi):
+            if a[i] < pivot:
+                a[i], a[store] = a[store], a[i]
+                store += 1
+        a[store], a[hi] = a[hi], a[store]
+        if store == k:
+            break
+        if store < k:
+            lo = store + 1
+        else:
+            hi = store - 1
+    upper = a[k]
+    if n % 2:
+        return upper
+    lower = a[0]
+    for i in range(1, k):
+        lower = max(lower, a[i])
+    return (lower + upper) / 2
+
+
+@nb.njit(cache=True, nogil=True)
 def _median_where(values, good, buf):
     """Median of ``values[good]``; ``buf`` is scratch space of at least ``good.sum()`` floats."""
     j = 0
@@ -63,23 +98,59 @@ def _median_where(values, good, buf):
         if good[a]:
             buf[j] = values[a]
             j += 1
-    return np.median(buf[:j])
+    return _median_inplace(buf, j)
 
 
 @nb.njit(cache=True, nogil=True)
-def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
-    """Fill px, py, pe with edge points; returns (count, contrast, profile max, interior)."""
-    n_r = int(math.floor((r_out + m + 1e-9 - (r_in - m)) / _STEP)) + 1
-    P = np.empty((n_ang, n_r))
-    good = np.ones(n_ang, np.bool_)
-    ca = np.empty(n_ang)
-    sa = np.empty(n_ang)
+def _sample_rays(g, cx, cy, r0, n_r, ca, sa, sign, floor, patch, P, good):
+    """P[a, k] = sign * (grey level at radius r0 + k * step on ray a - floor); good[a] False off the image.
+
+    Where all the rays lie inside the image, the grey levels of the annulus they cross are first
+    copied into ``patch`` (row by row: memory-friendly, each pixel converted once), and the rays
+    are read from there; the values are exactly those of :func:`_bil`.
+    """
+    h, w = g.shape[0], g.shape[1]
+    reach = r0 + (n_r - 1) * _STEP
+    xl, yl = math.floor(cx - reach), math.floor(cy - reach)
+    size = int(2 * reach) + 3  # covers floor(c + reach) + 1 - floor(c - reach) on both axes
+    n_ang = len(ca)
+    if xl >= 0 and yl >= 0 and xl + size <= w and yl + size <= h and size <= patch.shape[0]:
+        xl, yl = int(xl), int(yl)
+        ox, oy = cx - xl, cy - yl  # centre in patch coordinates (exact: xl, yl are integers)
+        # pixels within one pixel of the annulus r0 .. reach (bilinear reads the 2 x 2 cell)
+        hole2 = max(r0 - 1.5, 0.0) ** 2
+        outer = reach + 1.5
+        for j in range(size):
+            dy = j - oy
+            half = outer * outer - dy * dy
+            if half <= 0:
+                continue
+            half = math.sqrt(half)
+            i0, i1 = max(0, int(ox - half)), min(size - 1, int(ox + half) + 1)
+            inner = hole2 - dy * dy
+            h0, h1 = i1 + 1, i1 + 1  # the hole (pixels no ray reads): columns h0 .. h1 - 1
+            if inner > 0:
+                inner = math.sqrt(inner)
+                h0, h1 = max(i0, int(ox - inner) + 1), min(i1 + 1, int(math.ceil(ox + inner)))
+            for i in range(i0, h0):
+                patch[j, i] = _px(g, yl + j, xl + i)
+            for i in range(h1, i1 + 1):
+                patch[j, i] = _px(g, yl + j, xl + i)
+        for a in range(n_ang):
+            good[a] = True
+            for k in range(n_r):
+                r = r0 + k * _STEP
+                x, y = ox + r * ca[a], oy + r * sa[a]
+                xi, yi = int(x), int(y)
+                fx, fy = x - xi, y - yi
+                v = (patch[yi, xi] * (1 - fx) * (1 - fy) + patch[yi, xi + 1] * fx * (1 - fy)
+                     + patch[yi + 1, xi] * (1 - fx) * fy + patch[yi + 1, xi + 1] * fx * fy)
+                P[a, k] = sign * (v - floor)
+        return
     for a in range(n_ang):
-        ang = 2 * math.pi * a / n_ang
-        ca[a] = math.cos(ang)
-        sa[a] = math.sin(ang)
+        good[a] = True
         for k in range(n_r):
-            r = r_in - m + k * _STEP
+            r = r0 + k * _STEP
             v = _bil(g, cx + r * ca[a], cy + r * sa[a])
             if not math.isfinite(v):
                 good[a] = False
@@ -88,6 +159,22 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
         if not good[a]:
             for k in range(n_r):
                 P[a, k] = 0.0
+
+
+@nb.njit(cache=True, nogil=True)
+def _ray_directions(n_ang):
+    ang = 2 * math.pi * np.arange(n_ang) / n_ang
+    return np.cos(ang), np.sin(ang)
+
+
+@nb.njit(cache=True, nogil=True)
+def _edges(g, cx, cy, r_in, r_out, sign, floor, m, ca, sa, px, py, pe, patch):
+    """Fill px, py, pe with edge points; returns (count, contrast, profile max, interior)."""
+    n_ang = len(ca)
+    n_r = int(math.floor((r_out + m + 1e-9 - (r_in - m)) / _STEP)) + 1
+    P = np.empty((n_ang, n_r))
+    good = np.ones(n_ang, np.bool_)
+    _sample_rays(g, cx, cy, r_in - m, n_r, ca, sa, sign, floor, patch, P, good)
     n_good = 0
     for a in range(n_ang):
         if good[a]:
@@ -181,8 +268,43 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, n_ang, px, py, pe):
             count += 1
             cont[n_cont] = c[a]
             n_cont += 1
-    contrast = np.median(cont[:n_cont]) if n_cont > 0 else 0.0
+    contrast = _median_inplace(cont, n_cont) if n_cont > 0 else 0.0
     return count, contrast, pmax, interior
+
+
+@nb.njit(cache=True, nogil=True)
+def _solve_spd(A, b, x):
+    """x = A^-1 b for a small symmetric positive definite A, by Cholesky (A is overwritten with L).
+
+    NaN where A is not positive definite (degenerate edge points): the caller's finiteness check
+    then rejects the ring. Allocation-free, unlike ``np.linalg.solve``, whose call costs more than
+    this whole 4 x 4 solve.
+    """
+    n = len(b)
+    for j in range(n):
+        d = A[j, j]
+        for k in range(j):
+            d -= A[j, k] * A[j, k]
+        if not d > 0:
+            for i in range(n):
+                x[i] = np.nan
+            return
+        A[j, j] = math.sqrt(d)
+        for i in range(j + 1, n):
+            v = A[i, j]
+            for k in range(j):
+                v -= A[i, k] * A[j, k]
+            A[i, j] = v / A[j, j]
+    for i in range(n):  # L y = b
+        v = b[i]
+        for k in range(i):
+            v -= A[i, k] * x[k]
+        x[i] = v / A[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        v = x[i]
+        for k in range(i + 1, n):
+            v -= A[k, i] * x[k]
+        x[i] = v / A[i, i]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -190,10 +312,15 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
     for i in range(n):
         keep[i] = True
     res = np.empty(n)
+    rs = np.empty(n)
+    A = np.empty((4, 4))
+    b = np.empty(4)
+    step = np.empty(4)
     for sweep in range(3):
         for _ in range(4):
-            A = np.zeros((4, 4))
-            b = np.zeros(4)
+            # normal equations of the Gauss-Newton step for (cx, cy, r_out, r_in), in scalars
+            a00 = a01 = a11 = a0o = a1o = a0i = a1i = n_o = n_i = 0.0
+            b0 = b1 = b_o = b_i = 0.0
             for i in range(n):
                 if not keep[i]:
                     continue
@@ -201,28 +328,30 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
                 rho = math.sqrt(dx * dx + dy * dy)
                 if rho <= 0:
                     rho = 1e-9
-                r = rho - (r_out if pe[i] == 0 else r_in)
                 j0 = -dx / rho
                 j1 = -dy / rho
-                k = 2 + pe[i]
-                A[0, 0] += j0 * j0
-                A[0, 1] += j0 * j1
-                A[1, 1] += j1 * j1
-                A[0, k] -= j0
-                A[1, k] -= j1
-                A[k, k] += 1.0
-                b[0] -= j0 * r
-                b[1] -= j1 * r
-                b[k] += r
-            A[1, 0] = A[0, 1]
-            A[2, 0] = A[0, 2]
-            A[3, 0] = A[0, 3]
-            A[2, 1] = A[1, 2]
-            A[3, 1] = A[1, 3]
-            for p in (2, 3):
-                if A[p, p] == 0:
-                    A[p, p] = 1.0
-            step = np.linalg.solve(A, b)
+                a00 += j0 * j0
+                a01 += j0 * j1
+                a11 += j1 * j1
+                if pe[i] == 0:
+                    r = rho - r_out
+                    a0o -= j0
+                    a1o -= j1
+                    n_o += 1.0
+                    b_o += r
+                else:
+                    r = rho - r_in
+                    a0i -= j0
+                    a1i -= j1
+                    n_i += 1.0
+                    b_i += r
+                b0 -= j0 * r
+                b1 -= j1 * r
+            A[0, 0], A[1, 0], A[1, 1] = a00, a01, a11
+            A[2, 0], A[2, 1], A[2, 2] = a0o, a1o, n_o if n_o > 0 else 1.0
+            A[3, 0], A[3, 1], A[3, 2], A[3, 3] = a0i, a1i, 0.0, n_i if n_i > 0 else 1.0
+            b[0], b[1], b[2], b[3] = b0, b1, b_o, b_i
+            _solve_spd(A, b, step)
             cx += step[0]
             cy += step[1]
             r_out += step[2]
@@ -246,14 +375,15 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
                         n_k += 1
             if n_sel < 3:
                 continue
-            rs = np.empty(n_k)
             j = 0
             for i in range(n):
                 if pe[i] == edge and keep[i]:
                     rs[j] = res[i]
                     j += 1
-            med = np.median(rs) if n_k > 0 else 0.0
-            mad = 1.4826 * np.median(np.abs(rs - med)) if n_k > 0 else 0.0
+            med = _median_inplace(rs, n_k) if n_k > 0 else 0.0
+            for i in range(n_k):
+                rs[i] = abs(rs[i] - med)
+            mad = 1.4826 * _median_inplace(rs, n_k) if n_k > 0 else 0.0
             tol = max(_OSIG * mad, _OFLOOR)
             for i in range(n):
                 if pe[i] == edge:
@@ -343,6 +473,23 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
 
 
 @nb.njit(cache=True, nogil=True)
+def _touch(g, cx, cy, reach):
+    """Read one byte per cache line of the box a ring's rays will cross: independent loads the CPU
+    overlaps, so that the ring's pixels arrive from memory together rather than row after row."""
+    if not (math.isfinite(cx) and math.isfinite(cy)):
+        return 0.0
+    h, w = g.shape[0], g.shape[1]
+    x0, x1 = max(0, int(cx - reach)), min(w - 1, int(cx + reach))
+    y0, y1 = max(0, int(cy - reach)), min(h - 1, int(cy + reach))
+    s = 0
+    step = max(1, 64 // g.shape[2])
+    for y in range(y0, y1 + 1):
+        for x in range(x0, x1 + 1, step):
+            s += g[y, x, 0]
+    return float(s)
+
+
+@nb.njit(cache=True, nogil=True)
 def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, floor, margin, n_ang, iterations,
                  polarity, marker, tol, has_marker):
     n = centres.shape[0]
@@ -351,12 +498,19 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
     py = np.empty(2 * n_ang)
     pe = np.empty(2 * n_ang, np.int64)
     keep = np.empty(2 * n_ang, np.bool_)
+    side = int(2 * (r_out0 + margin)) + 4
+    patch = np.empty((side, side))
+    ca, sa = _ray_directions(n_ang)
     wall = r_out0 - r_in0
+    reach = r_out0 + margin + 2.0
+    sink = _touch(g, centres[0, 0], centres[0, 1], reach) if n > 0 else 0.0
     for i in range(n):
         out[i, 0] = 0.0
         out[i, 6] = 0.0
         out[i, 13] = 0.0
         cx, cy = centres[i, 0], centres[i, 1]
+        if i + 1 < n:  # the next ring's pixels come from memory while this one is measured
+            sink += _touch(g, centres[i + 1, 0], centres[i + 1, 1], reach)
         if not (math.isfinite(cx) and math.isfinite(cy)):
             continue
         failed = False
@@ -365,7 +519,8 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
         r_out = r_out0
         r_in = r_in0
         for it in range(iterations):
-            count, contrast, pmax, interior = _edges(g, cx, cy, r_in0, r_out0, sign, floor, margin, n_ang, px, py, pe)
+            count, contrast, pmax, interior = _edges(g, cx, cy, r_in0, r_out0, sign, floor, margin, ca, sa, px, py,
+                                                     pe, patch)
             n_outer = 0
             for k in range(count):
                 if pe[k] == 0:
@@ -395,10 +550,12 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
                     n0 += 1
                 else:
                     n1 += 1
-                ang = math.atan2(py[k] - cy, px[k] - cx)
-                sc += math.cos(ang)
-                ss += math.sin(ang)
-                rr = math.hypot(px[k] - cx, py[k] - cy) - (r_out if pe[k] == 0 else r_in)
+                dx, dy = px[k] - cx, py[k] - cy
+                rho = math.sqrt(dx * dx + dy * dy)
+                if rho > 0:  # unit vector of the point's direction (cos, sin of its angle)
+                    sc += dx / rho
+                    ss += dy / rho
+                rr = rho - (r_out if pe[k] == 0 else r_in)
                 sr += rr * rr
         if n_keep < _MINPTS * 2 * n_ang:
             continue
@@ -421,7 +578,7 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
         out[i, 7] = rms
         if polarity:
             _polarity(bgr, has_colour, g, cx, cy, r_in0, sign, floor, interior, marker, tol, has_marker, out[i])
-    return out
+    return out, sink
 
 
 _KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
@@ -447,7 +604,7 @@ def measure_numba(frame, gray, centres, model, n_angles, iterations, polarity):
         img = gray.reshape(gray.shape[0], gray.shape[1], 1)
     has_marker = model.marker is not None
     marker = np.asarray(model.marker if has_marker else (0.0, 0.0, 0.0), np.float64)
-    out = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64), float(model.r_in),
+    out, _ = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64), float(model.r_in),
                        float(model.r_out), float(model.sign), float(model.contrast), float(model.floor),
                        float(model.margin), int(n_angles), int(iterations), bool(polarity), marker,
                        float(model.marker_tolerance), has_marker)
