@@ -36,7 +36,16 @@ __all__ = ["track_video", "summarize", "DEFAULT_CHUNK"]
 
 #: Frames per chunk (the unit of work a resumed run keeps).
 DEFAULT_CHUNK = 500
+#: Memory the decoded frames waiting to be measured may take (bytes): enough frames (up to 64) for
+#: decoding to run on while the first frame's ring search takes its fraction of a second.
+PREFETCH_BYTES = 256 * 2 ** 20
 _MANIFEST = "manifest.json"
+
+
+def _prefetch_depth(shape) -> int:
+    """Frames the decoding thread may run ahead: PREFETCH_BYTES of BGR frames, 8 to 64."""
+    frame_bytes = 3 * int(np.prod(shape[:2]))
+    return int(np.clip(PREFETCH_BYTES // max(frame_bytes, 1), 8, 64))
 
 
 def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8, gray: bool = True):
@@ -245,7 +254,8 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                 start = int(state["next_frame"])
             else:
                 start = int(manifest["start_frame"])
-        frames_iter = _prefetch(src, start, last_, gray=resolve_engine(engine) != "numba")
+        frames_iter = _prefetch(src, start, last_, depth=_prefetch_depth(src.shape),
+                                gray=resolve_engine(engine) != "numba")
         rows: list[dict] = []
         n_total = last_ - int(first) + 1
         bar = _progress(total=n_total, desc="hexbug track", disable=None if progress else True)
