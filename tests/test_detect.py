@@ -60,6 +60,25 @@ def test_find_rings_clean(clean):
     assert model.marker is not None
 
 
+@pytest.mark.parametrize("px_per_cm", [10.0, 3.5])
+def test_fast_scale_scan_equals_full_scan(monkeypatch, px_per_cm):
+    """The first scan skips the fine pyramid levels (made for rings of r_out >= 20 px); it still finds
+    rings of 10 px (3.5 px/cm, the thinnest wall the renderer draws), and the same as the full scan.
+    (A frame where it finds another count than expected goes on to the full scan:
+    ``test_missing_rings_found_count``.)"""
+    from hexbug_tracking import first_frame
+
+    frames, pos, theta, vis = ladder_video(n_frames=1, seed=6, px_per_cm=px_per_cm, **SMALL)
+    fast = find_rings(frames[0], n_expected=8)
+    monkeypatch.setattr(first_frame, "_FAST_MIN_LEVEL", 0)  # every scale in the first scan
+    full = find_rings(frames[0], n_expected=8)
+    assert len(fast) == 8
+    np.testing.assert_allclose(fast[["x", "y"]].to_numpy(), full[["x", "y"]].to_numpy(), atol=1e-9)
+    assert fast.attrs["model"] == full.attrs["model"]
+    j, d = _match(fast[["x", "y"]].to_numpy(), pos[0])
+    assert sorted(j) == list(range(8)) and np.sqrt(np.mean(d ** 2)) < 0.02
+
+
 @pytest.mark.parametrize("engine", ["numpy", "numba"])
 def test_measure_rings_clean(clean, engine):
     name, kw, frames, pos, theta = clean
