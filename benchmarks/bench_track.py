@@ -41,6 +41,9 @@ import cv2
 import numpy as np
 import pandas as pd
 
+from hexbug_tracking.detect import N_ANGLES
+from hexbug_tracking.video import DECODE_THREADS
+
 HERE = Path(__file__).resolve().parent
 #: Timings are the best of this many runs (the machine is shared; the best is the least disturbed).
 REPEATS = 3
@@ -66,10 +69,13 @@ def _errors(x, y, th, pos, theta, axial=False):
             float(ok.mean()))
 
 
-def decode_fps(path, repeats=REPEATS):
+def decode_fps(path, repeats=REPEATS, threads=None):
+    """Frames per second of ``cv2.VideoCapture.read`` alone (best of ``repeats``), with OpenCV's default
+    FFmpeg threads (one per core) or ``threads``; and the frame count."""
     best = 0.0
     for _ in range(repeats):
-        cap = cv2.VideoCapture(str(path))
+        params = [] if threads is None else [cv2.CAP_PROP_N_THREADS, threads]
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, params)
         t0 = time.perf_counter()
         n = 0
         while True:
@@ -199,7 +205,7 @@ def knobs(path, pos, theta, n_frames):
         frames = [f for _, f in src.frames(0, n_frames - 1)]
     rows = []
 
-    def run(label, knob, value, frames_, scale=1.0, n_angles=128, iterations=1, search_px=0.0):
+    def run(label, knob, value, frames_, scale=1.0, n_angles=N_ANGLES, iterations=1, search_px=0.0):
         found = find_rings(frames_[0], n_expected=24)
         model = replace(found.attrs["model"], search_px=search_px)
         fit = assign_lattice(found[["x", "y"]].to_numpy(), 2, 12)
@@ -229,7 +235,7 @@ def knobs(path, pos, theta, n_frames):
         print(f"  {label:>22}: {1e3 * dt:7.2f} ms/frame  rmse {rmse:.4f} px  theta {th_rmse:.3f} deg  "
               f"found {found_frac:.3f}", flush=True)
 
-    for n_angles in (32, 64, 128, 256):
+    for n_angles in (32, 64, 96, 128, 256):
         run(f"n_angles={n_angles}", "n_angles", n_angles, frames, n_angles=n_angles)
     for it in (1, 2, 3):
         run(f"iterations={it}", "iterations", it, frames, iterations=it)
@@ -258,6 +264,13 @@ def main(quick: bool = False, outdir=None) -> dict:
                      "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
                      "load_avg_1min": os.getloadavg()[0]})
         print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
+        # the tracker's reader asks FFmpeg for more threads than OpenCV's default: decoding alone with
+        # that setting, for an honest second ratio
+        fps_dec_t = decode_fps(path, threads=DECODE_THREADS)[0]
+        rows.append({"pipeline": f"decode_{DECODE_THREADS}_threads", "codec": codec, "frames": n, "fps": fps_dec_t,
+                     "fps_steady": fps_dec_t, "rmse_px": np.nan, "theta_rmse_deg": np.nan,
+                     "theta_axial_rmse_deg": np.nan, "found": np.nan, "load_avg_1min": os.getloadavg()[0]})
+        print(f"decode with the tracker's {DECODE_THREADS} FFmpeg threads: {fps_dec_t:.1f} frames/s", flush=True)
         rmse, th_rmse, found = _errors(x, y, th, pos, theta)
         th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
         steady = (n - 1) / max(t_all - t_init, 1e-9)
@@ -327,7 +340,7 @@ def _plot(knob, speed, path, quick):
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle("hexbug track: accuracy vs time of its knobs (defaults: n_angles=128, iterations=1, search_px=0, "
+    fig.suptitle(f"hexbug track: accuracy vs time of its knobs (defaults: n_angles={N_ANGLES}, iterations=1, search_px=0, "
                  "no downscale)" + (" [quick]" if quick else ""), fontsize=9)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))

@@ -41,8 +41,9 @@ __all__ = ["RingModel", "measure_rings", "to_gray", "is_black", "RAY_STEP_PX", "
 
 #: Radial step of the profile samples along each ray (pixels).
 RAY_STEP_PX = 0.5
-#: Default number of rays cast per ring.
-N_ANGLES = 128
+#: Default number of rays cast per ring (the knob curve in benchmarks/REPORT.md): about 0.008 px on
+#: clean 720p frames; 64 rays give ~0.012 px, 128 rays ~0.006 px at 1.3x the measuring time.
+N_ANGLES = 96
 #: Samples at each end of a ray that give its floor level.
 _N_TAIL = 3
 #: A ray's edge is kept when its wall contrast is at least this fraction of the ring's median.

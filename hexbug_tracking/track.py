@@ -90,7 +90,9 @@ def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8, gray: 
         t.join()
 
 
-def _check_options(source, width, length, first, last, chunk, contrast, roi):
+def _check_options(source, width, length, first, last, chunk, contrast, roi, n_angles):
+    if n_angles < 16:
+        raise ParameterError(f"--rays must be at least 16 (rays cast per ring), got {n_angles}")
     for name, v in (("width", width), ("length", length)):
         if not isinstance(v, (int, np.integer)) or v < 1:
             raise ParameterError(f"--{name} must be a positive integer, got {v!r}")
@@ -221,7 +223,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     t_start = time.perf_counter()
     src = open_source(source, fps=fps)
     try:
-        _check_options(src, width, length, first, last, chunk, contrast, roi)
+        _check_options(src, width, length, first, last, chunk, contrast, roi, n_angles)
         marker_bgr = parse_color(marker_color)
         fps_ = float(src.fps)
         last_ = len(src) - 1 if last is None else min(int(last), len(src) - 1)

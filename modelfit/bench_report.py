@@ -295,6 +295,8 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
     head = {}
     pipes = speed.set_index("pipeline")
     if "hexbug" in pipes.index:
+        head["tracker pipeline (decoding and first-frame search included): fps / decode-only fps"] = float(
+            pipes.loc["hexbug", "fps"] / dec)
         head["tracker pipeline (decoding included): steady fps / decode-only fps"] = float(
             pipes.loc["hexbug", "fps_steady"] / dec)
         head["tracker pipeline: position RMSE (px)"] = float(pipes.loc["hexbug", "rmse_px"])

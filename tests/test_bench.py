@@ -138,6 +138,8 @@ def check_report(out):
         tr = pd.read_csv(rep / "track" / "track_speed.csv").set_index("pipeline")
         assert head["tracker pipeline (decoding included): steady fps / decode-only fps"] == pytest.approx(
             tr.loc["hexbug", "fps_steady"] / tr.loc["decode", "fps"], rel=1e-6)
+        assert head["tracker pipeline (decoding and first-frame search included): fps / decode-only fps"] == (
+            pytest.approx(tr.loc["hexbug", "fps"] / tr.loc["decode", "fps"], rel=1e-6))
     if runs["simulate"]["status"] == "ok":
         sp = pd.read_csv(rep / "simulate" / "simulate_speed.csv")
         one = sp[(sp.case == "W2xL12 single") & (sp.integrator == "euler")].iloc[0]

@@ -2,9 +2,9 @@
 
 Frames come from the scene renderer (analytic anti-aliasing, exact ring centres and angles). The
 targets are the issue's: clean frames 0.02 px / 0.5 degree, hard frames 0.15 px / 3 degrees. On a
-clean frame a ring offers ~220 edge points with ~0.05 px scatter each (pixel-phase of the
-bilinear profile), so the centre error is ~0.05 * sqrt(2 / 220) ~ 0.005 px: the tolerances leave a
-factor ~4 for the worst of 8-24 rings.
+clean frame a ring offers ~160 edge points (96 rays, two edges, minus those a spring spoils) with
+~0.05 px scatter each (pixel-phase of the bilinear profile), so the centre error is
+~0.05 * sqrt(2 / 160) ~ 0.006 px: the tolerances leave a factor ~3 for the worst of 8-24 rings.
 """
 
 import numpy as np

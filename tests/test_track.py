@@ -215,6 +215,7 @@ def test_cli_bad_options(tmp_path, capsys, small_video):
     _assert_bad(capsys, tmp_path, [path, "--width", 2, "--length", 4, "--roi", "1,2,3"], "--roi")
     _assert_bad(capsys, tmp_path, [path, "--width", 2, "--length", 4, "--first", 99], "--first 99")
     _assert_bad(capsys, tmp_path, [path, "--width", 2, "--length", 4, "--marker-color", "plaid"], "marker colour")
+    _assert_bad(capsys, tmp_path, [path, "--width", 2, "--length", 4, "--rays", 8], "--rays must be at least 16")
 
 
 def test_cli_truncated_keeps_readable_frames(tmp_path, capsys):

@@ -19,6 +19,8 @@ def _roi(text):
 
 
 def register(subparsers) -> None:
+    from ..detect import N_ANGLES
+
     p = subparsers.add_parser(
         "track", help="track ring centres and Hexbug polarities in a video",
         description="Track an active-ladder video: find the W x L rings (size, contrast and marker colour "
@@ -42,6 +44,9 @@ def register(subparsers) -> None:
     p.add_argument("--first", type=int, default=0, metavar="N", help="first frame (0-based, default 0)")
     p.add_argument("--last", type=int, default=None, metavar="N", help="last frame, inclusive (default: the end)")
     p.add_argument("--fps", type=float, default=None, help="frame rate, overriding the file's (image folders: 30)")
+    p.add_argument("--rays", type=int, default=N_ANGLES, metavar="N",
+                   help=f"rays cast per ring (default {N_ANGLES}; more rays, smaller error on clean footage, "
+                        "longer measuring: benchmarks/REPORT.md)")
     p.add_argument("--chunk", type=int, default=500, metavar="FRAMES", help="frames per chunk of saved work")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from OUTPUT.partial/")
     p.add_argument("--annotate", type=Path, default=None, metavar="OUT",
@@ -65,7 +70,7 @@ def main(args) -> None:
         table = track_video(args.video, width=args.width, length=args.length, ring_radius_px=args.ring_radius,
                             contrast=args.contrast, roi=roi, marker_color=args.marker_color, first=args.first,
                             last=args.last, chunk=args.chunk, resume_dir=partial, progress=not args.quiet,
-                            fps=args.fps)
+                            fps=args.fps, n_angles=args.rays)
     except TruncatedVideoError as exc:
         if exc.partial is None:
             raise
