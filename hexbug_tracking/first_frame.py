@@ -154,6 +154,11 @@ def _coarse_centres(gray32, centres, r_guess, n_angles=64):
         cx, cy = c[idx, 0, None, None], c[idx, 1, None, None]
         P = _sample(gray32, cx + radii * ca, cy + radii * sa)  # (n, rays, radii)
         ok_ray = np.all(np.isfinite(P), axis=2)
+        inside = ok_ray.sum(axis=1) >= 8  # fewer rays inside the frame: the candidate keeps its centre
+        active[idx[~inside]] = False
+        idx, cx, cy, P, ok_ray = idx[inside], cx[inside], cy[inside], P[inside], ok_ray[inside]
+        if not len(idx):
+            break
         dP = np.abs(np.diff(np.where(ok_ray[..., None], P, 0.0), axis=2))
         strong = dP > 0.5 * dP.max(axis=2, keepdims=True)
         j = dP.shape[2] - 1 - np.argmax(strong[..., ::-1], axis=2)
@@ -172,7 +177,7 @@ def _coarse_centres(gray32, centres, r_guess, n_angles=64):
             if not enough.any():
                 break
         shift = np.hypot(ncx - c[idx, 0], ncy - c[idx, 1])
-        moved = (ok_ray.sum(axis=1) >= 8) & np.isfinite(shift) & (shift <= 0.5 * r_guess)
+        moved = np.isfinite(shift) & (shift <= 0.5 * r_guess)
         c[idx[moved]] = np.column_stack([ncx, ncy])[moved]
         active[idx] = moved & (shift >= 0.3)
     return c

@@ -305,11 +305,12 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
         if not saved.is_file():
             raise ParameterError(f"no earlier run in {outdir} ({saved} is missing): run hexbug bench first")
         last = json.loads(saved.read_text())
-        runs = [{**r, "load": {k: np.nan if v is None else v for k, v in r["load"].items()}} for r in last["runs"]]
+        runs = list(_earlier_runs(saved).values())
         path = write_report(outdir, runs, last["info"], benchmarks=benchmarks, quick=last["quick"],
                             total_seconds=last["total_seconds"])
         echo(f"[bench] redrew {path}", flush=True)
         return path
+    earlier = _earlier_runs(saved) if only else {}
     for old in (outdir / "report").glob("*.png"):  # figures of an earlier run
         old.unlink()
     info = machine_info()
@@ -317,9 +318,14 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     t0 = time.perf_counter()
     for bench in benchmarks:
         if only and bench.name not in only:
-            runs.append({"name": bench.name, "script": bench.script, "status": "not run",
-                         "note": "left out by --only", "seconds": 0.0, "load": {"mean": np.nan, "max": np.nan},
-                         "outdir": str(outdir / "report" / bench.name)})
+            kept = earlier.get(bench.name)
+            if kept is not None and kept["status"] != "not run" and Path(kept["outdir"]).is_dir():
+                note = "; ".join(n for n in (kept.get("note"), "kept from an earlier run (left out by --only)") if n)
+                runs.append({**kept, "note": note})
+            else:
+                runs.append({"name": bench.name, "script": bench.script, "status": "not run",
+                             "note": "left out by --only", "seconds": 0.0, "load": {"mean": np.nan, "max": np.nan},
+                             "outdir": str(outdir / "report" / bench.name)})
             continue
         echo(f"[bench] {bench.name} ({bench.script}) ...", flush=True)
         stale = outdir / "report" / bench.name
@@ -336,6 +342,16 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     path = write_report(outdir, runs, info, benchmarks=benchmarks, quick=quick, total_seconds=total)
     echo(f"[bench] wrote {path} in {total:.0f} s", flush=True)
     return path
+
+
+def _earlier_runs(saved: Path) -> dict:
+    """The runs recorded in ``runs.json`` by name (empty if there is none or it cannot be read)."""
+    try:
+        last = json.loads(saved.read_text())
+    except (OSError, ValueError):
+        return {}
+    return {r["name"]: {**r, "load": {k: np.nan if v is None else v for k, v in r["load"].items()}}
+            for r in last.get("runs", [])}
 
 
 def _json_default(obj):

@@ -315,7 +315,10 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
             "`bench_track.py`). Knob rows: one knob changed from the defaults "
             f"({', '.join(f'{k}={v:g}' for k, v in TRACK_DEFAULT.items())}, no downscaling) at a time. "
             "Ratios are to `cv2.VideoCapture` decoding alone on the same file, same run (knob rows time the "
-            "tracking of frames already decoded, so their ratio is tracking-only speed over decoding speed)."
+            "tracking of frames already decoded, so their ratio is tracking-only speed over decoding speed). "
+            "`decode` uses OpenCV's default FFmpeg threads (one per core), the issue's baseline; the tracker's "
+            "reader asks for two more, and `decode_<n>_threads` is decoding alone with that setting. `fps` "
+            "includes opening the file and the first frame's ring search, `fps_steady` leaves them out."
             + spread,
             "", f"Default on the front: position {'yes' if on[0] else 'no'}, polarity {'yes' if on[1] else 'no'}.",
             "", f"![tracker Pareto](report/{figs[0]})", "", "Whole pipelines:", "", markdown_table(sp), "",

@@ -80,6 +80,11 @@ def test_failing_missing_and_slow_benchmarks_are_reported_and_do_not_hide_the_ot
     for title in ("Simulator", "Tracker", "Scenes", "Fit", "Sweeps"):
         assert f"## {title}" in text
     assert "boom: no such knob" in text and "absent.py does not exist" in text
+    # running one benchmark again keeps the others' results of the earlier run
+    run_bench(out, quick=True, scripts_dir=scripts, timeout=120, benchmarks=benches, echo=None, only=["sweep"])
+    again = {r["benchmark"]: r for r in json.loads((out / "report" / "summary.json").read_text())["runs"]}
+    assert again["simulate"]["status"] == "failed" and "kept from an earlier run" in again["simulate"]["note"]
+    assert again["scenes"]["status"] == "not run" and again["sweep"]["status"] == "ok"
     assert (out / "report" / "sweep_speed.png").stat().st_size > 1000
 
 

@@ -272,3 +272,16 @@ def test_assign_lattice_wrong_shape():
     with pytest.raises(LatticeError, match="do not form a 1 x 8 lattice"):
         assign_lattice(_grid(2, 4), 1, 8)
     assign_lattice(_grid(2, 4), 4, 2)
+
+
+def test_coarse_centres_known_ring_and_candidates_off_the_frame():
+    """First-frame coarse centres: a drawn ring's centre to ~0.5 px; candidates whose rays fall off
+    the frame keep their position (and raise no warning)."""
+    from hexbug_tracking.first_frame import _coarse_centres
+
+    yy, xx = np.mgrid[:100, :100]
+    rho = np.hypot(xx - 50, yy - 50)
+    gray = np.where((rho > 16) & (rho < 20), 200.0, 10.0).astype(np.float32)
+    c = _coarse_centres(gray, np.array([[52.0, 48.5], [-15.0, 50.0], [50.0, 120.0]]), 20.0)
+    assert np.hypot(*(c[0] - 50)) < 0.5
+    np.testing.assert_array_equal(c[1:], [[-15.0, 50.0], [50.0, 120.0]])
