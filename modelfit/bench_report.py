@@ -611,7 +611,9 @@ def write_report(outdir, runs: list, info: dict, *, benchmarks, quick: bool, tot
     lines = [f"# hexbug bench: what accuracy costs in time{' (quick)' if quick else ''}", "",
              f"Machine: {info['cpu']}, {info['cores']} cores. Versions: python {info['python']}, numpy "
              f"{info['numpy']}, numba {info['numba']}, opencv {info['opencv']}, hexbug {info['suite']}. "
-             f"Date: {info['date']}. Total {total_seconds / 60:.1f} min. "
+             f"Date: {info['date']}. Total {total_seconds / 60:.1f} min"
+             + (" (the benchmarks marked 'kept from an earlier run' below are that run's results)"
+                if any("kept from an earlier run" in (r.get("note") or "") for r in runs) else "") + ". "
              f"Rerun: `hexbug bench{' --quick' if quick else ''} -o {outdir.name or '.'}`.", "",
              "Absolute times depend on the machine and on what else runs on it (the load average is given "
              "for every benchmark); speeds are quoted as ratios to a baseline measured in the same run where "
