@@ -29,8 +29,8 @@ IMAGE_EXTENSIONS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 DEFAULT_FOLDER_FPS = 30.0
 #: FFmpeg decoding threads: two more than the cores (OpenCV's default is one per core), so that a
 #: core the tracker's own thread gives back finds decoding work queued (benchmarks/bench_track.py:
-#: +10 % frames per second on 2 cores; decoding alone +5 %).
-DECODE_THREADS = min(16, len(os.sched_getaffinity(0)) + 2 if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1) + 2)
+#: +10 % frames per second on 2 cores, and as much for decoding alone).
+DECODE_THREADS = min(16, 2 + (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 
 
 class TruncatedVideoError(VideoError):

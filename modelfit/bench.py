@@ -319,9 +319,9 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     for bench in benchmarks:
         if only and bench.name not in only:
             kept = earlier.get(bench.name)
-            if kept is not None and kept["status"] != "not run" and Path(kept["outdir"]).is_dir():
-                note = "; ".join(n for n in (kept.get("note"), "kept from an earlier run (left out by --only)") if n)
-                runs.append({**kept, "note": note})
+            if kept is not None and kept["status"] != "not run" and (outdir / "report" / bench.name).is_dir():
+                note, tag = kept.get("note") or "", "kept from an earlier run (left out by --only)"
+                runs.append({**kept, "note": note if tag in note else "; ".join(n for n in (note, tag) if n)})
             else:
                 runs.append({"name": bench.name, "script": bench.script, "status": "not run",
                              "note": "left out by --only", "seconds": 0.0, "load": {"mean": np.nan, "max": np.nan},

@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from _scenes import ladder_video, write_folder, write_h264, write_video
-from hexbug_tracking.track import track_video
+from hexbug_tracking.track import PREFETCH_BYTES, _prefetch_depth, track_video
 from hexbug_tracking.tracks import read_tracks
 from hexbug_tracking.video import ArraySource, TruncatedVideoError
 from modelfit.cli import main as hexbug
@@ -52,6 +52,12 @@ def test_clean_small_video_in_memory():
     np.testing.assert_allclose(table["time"].to_numpy()[::8], np.arange(10) / 25.0)
     np.testing.assert_allclose(np.array(a["first_frame_positions"]), pos[0], atol=0.05)
     assert list(table.columns[:8]) == ["frame", "time", "node", "row", "col", "x", "y", "theta"]
+
+
+def test_prefetch_depth_bounds_the_memory_of_waiting_frames():
+    assert _prefetch_depth((1080, 1920)) == PREFETCH_BYTES // (3 * 1080 * 1920) == 43
+    assert _prefetch_depth((4320, 7680)) == 8  # 8K: never fewer than 8 frames
+    assert _prefetch_depth((120, 160)) == 64  # tiny frames: never more than 64
 
 
 def test_camera_like_rotated_mp4(tmp_path):
