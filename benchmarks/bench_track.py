@@ -340,8 +340,8 @@ def _plot(knob, speed, path, quick):
         ax.set_yscale("log")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=8)
-    fig.suptitle(f"hexbug track: accuracy vs time of its knobs (defaults: n_angles={N_ANGLES}, iterations=1, search_px=0, "
-                 "no downscale)" + (" [quick]" if quick else ""), fontsize=9)
+    fig.suptitle(f"hexbug track: accuracy vs time of its knobs (defaults: n_angles={N_ANGLES}, iterations=1, "
+                 "search_px=0, no downscale)" + (" [quick]" if quick else ""), fontsize=9)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
