@@ -48,7 +48,7 @@ def _prefetch_depth(shape) -> int:
     return int(np.clip(PREFETCH_BYTES // max(frame_bytes, 1), 8, 64))
 
 
-def _prefetch(source: FrameSource, first: int, last: int, depth: int = 8, gray: bool = True):
+def _prefetch(source: FrameSource, first: int, last: int, depth: int, gray: bool = True):
     """Yield (i, frame, gray) from a background thread that decodes (and converts to grey levels).
 
     With ``gray=False`` the grey item is None for uint8 BGR frames: the compiled ring kernel reads
