@@ -29,7 +29,7 @@ CASES = [(0.053, 6e-3), (0.3, 0.1)]   # above Pi_c: the NICA regime of Fig. 2 an
 
 def _tracks(pi, noise, frames, seed, replicas):
     from hexbug_tracking.lattice import Ladder
-    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+    from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
 
     net = Ladder(2, 12, 1.28, spacing=10.0)
     traj = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=20 * (frames - 1), save_every=20, seed=seed,
@@ -38,7 +38,7 @@ def _tracks(pi, noise, frames, seed, replicas):
 
 
 def bench_frames(frames_list, seeds):
-    from modelfit.fit_direct import fit_direct
+    from modelfit.fit.direct import fit_direct
 
     rows = []
     for pi, noise in CASES:
@@ -47,7 +47,7 @@ def bench_frames(frames_list, seeds):
             pe, de, pse, secs, cpus = [], [], [], [], []
             for t in tables:
                 t0, c0 = time.perf_counter(), time.process_time()
-                f = fit_direct(t, width=2, length=12)
+                f = fit_direct(t)
                 secs.append(time.perf_counter() - t0)
                 cpus.append(time.process_time() - c0)
                 pe.append(abs(f.Pi.value / pi - 1) if f.Pi else np.inf)
@@ -62,7 +62,7 @@ def bench_frames(frames_list, seeds):
 
 
 def bench_budget(budgets, seeds, frames):
-    from modelfit.fit import fit_tracks
+    from modelfit.fit.pipeline import fit_tracks
 
     rows = []
     for pi, noise in CASES:
@@ -71,7 +71,7 @@ def bench_budget(budgets, seeds, frames):
             pe, de, pw, dw, secs, cpus = [], [], [], [], [], []
             for i, t in enumerate(tables):
                 t0, c0 = time.perf_counter(), time.process_time()
-                r = fit_tracks(t, width=2, length=12, budget=budget, seed=i)
+                r = fit_tracks(t, budget=budget, seed=i)
                 secs.append(time.perf_counter() - t0)
                 cpus.append(time.process_time() - c0)
                 pe.append(abs(r.Pi.value / pi - 1))

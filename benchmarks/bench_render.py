@@ -40,8 +40,8 @@ EFFECT_CASES = {
 
 
 def _video(resolution, px_per_cm, effects, n_frames, rng_seed=0):
-    from modelfit.recording import SceneVideo
-    from modelfit.scene import camera_mapping, parse_scene
+    from modelfit.scenes.recording import SceneVideo
+    from modelfit.scenes.scene import camera_mapping, parse_scene
 
     scene = parse_scene({"camera": {"resolution": resolution, "px_per_cm": px_per_cm}, "effects": effects},
                         source="bench")
@@ -110,7 +110,7 @@ def main(quick: bool = False, outdir: str | os.PathLike | None = None) -> pd.Dat
                      "load_avg_1min": os.getloadavg()[0]})
         print(f"{res_name:>10} {'encode_mp4v':>22}: {ms:7.2f} ms/frame", flush=True)
     table = pd.DataFrame(rows)
-    from hexbug_tracking.tracks import atomic_write
+    from hexbug_tracking.io.files import atomic_write
 
     atomic_write(outdir / "render_cost.csv", lambda tmp: table.to_csv(tmp, index=False, float_format="%.3f"))
     import matplotlib

@@ -40,8 +40,9 @@ import pandas as pd
 from scipy.signal import welch
 
 from hexbug_tracking.lattice import Ladder, normal_modes
-from hexbug_tracking.tracks import atomic_write
-from modelfit.simulate import polarizations, simulate_ladder
+from hexbug_tracking.io.files import atomic_write
+from hexbug_tracking.observables import polarizations
+from modelfit.model.simulate import simulate_ladder
 
 __all__ = ["main", "speed", "accuracy"]
 

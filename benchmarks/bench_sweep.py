@@ -7,9 +7,9 @@ The sweep is ``sweeps/smoke.toml`` (W = 2, L = 12 ladder, three activities, D = 
 replicas and a longer run in the full benchmark, so that a task costs about a second rather than a
 few milliseconds. Measured side by side in one run, each on a fresh output folder:
 
-- ``serial``: :func:`modelfit.sweep.run_sweep` with ``serial=True`` in this process (the baseline);
+- ``serial``: :func:`modelfit.sweeps.sweep.run_sweep` with ``serial=True`` in this process (the baseline);
 - ``local-1`` and ``local-2``: a :class:`~dask.distributed.LocalCluster` of 1 and 2 single-threaded
-  worker processes from :func:`modelfit.sweep.open_client`, passed to ``run_sweep(client=...)``.
+  worker processes from :func:`modelfit.sweeps.batch.open_client`, passed to ``run_sweep(client=...)``.
 
 Each mode first runs a small warm-up sweep (other seed, so other task ids) on the same client, so
 numba compilation and imports in fresh workers are counted in ``warmup_s`` and not in the timed run;
@@ -38,7 +38,7 @@ __all__ = ["main", "throughput"]
 
 
 def _sweeps(quick: bool):
-    from modelfit.sweep import load_sweep
+    from modelfit.sweeps.sweep import load_sweep
 
     base = load_sweep(SWEEP_FILE)
     replicas, duration = (2, 1000.0) if quick else (6, 10_000.0)
@@ -48,7 +48,7 @@ def _sweeps(quick: bool):
 
 
 def _timed_run(sweep, outdir, client=None, serial=False):
-    from modelfit.sweep import run_sweep
+    from modelfit.sweeps.sweep import run_sweep
 
     t0 = time.perf_counter()
     result = run_sweep(sweep, outdir, client=client, serial=serial, progress=False)
@@ -68,7 +68,7 @@ def throughput(quick: bool = False) -> pd.DataFrame:
         One row per mode: mode, workers, n_tasks, wall_s, tasks_per_s, ratio_to_serial,
         cluster_start_s, warmup_s, task_cpu_s, task_wall_s, node_steps_per_task, load_avg_1min.
     """
-    from modelfit.sweep import open_client
+    from modelfit.sweeps.batch import open_client
 
     timed, warm = _sweeps(quick)
     n_steps = int(round(timed.run["duration"] / timed.run["dt"]))
@@ -111,7 +111,7 @@ def _plot(table, path, quick):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hexbug_tracking.tracks import atomic_write
+    from hexbug_tracking.io.files import atomic_write
 
     fig, ax = plt.subplots(figsize=(6, 3.8))
     x = np.arange(len(table))
@@ -128,7 +128,7 @@ def _plot(table, path, quick):
 
 def main(quick: bool = False, outdir=None) -> pd.DataFrame:
     """Measure the throughput; write ``sweep_speed.csv`` and ``sweep_speed.png`` in ``outdir``."""
-    from hexbug_tracking.tracks import atomic_write
+    from hexbug_tracking.io.files import atomic_write
 
     outdir = Path(outdir) if outdir is not None else HERE / "results"
     outdir.mkdir(parents=True, exist_ok=True)

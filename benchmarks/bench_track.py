@@ -4,7 +4,7 @@ Run:  python benchmarks/bench_track.py [--quick]
 (writes benchmarks/results/track_speed.csv, track_knobs.csv and track_knobs.png)
 
 The video is a camera-like 1920 x 1080 recording of a W = 2, L = 12 ladder (24 nodes) with ground
-truth: drawn by the scene renderer (modelfit.render) with blur, an illumination gradient, sensor
+truth: drawn by the scene renderer (modelfit.scenes.render) with blur, an illumination gradient, sensor
 noise and a 5 degree rotation, encoded as H.264 (libx264, crf 18) when imageio-ffmpeg is installed,
 else as mp4v (MPEG-4 part 2; this OpenCV build has no H.264 encoder).
 
@@ -41,8 +41,8 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from hexbug_tracking.detect import N_ANGLES
-from hexbug_tracking.video import DECODE_THREADS
+from hexbug_tracking.detect.rings import N_ANGLES
+from hexbug_tracking.io.video import DECODE_THREADS
 
 HERE = Path(__file__).resolve().parent
 #: Timings are the best of this many runs (the machine is shared; the best is the least disturbed).
@@ -197,9 +197,10 @@ def trackpy_run(path, pos0, r_in, r_out, sign=1):
 
 def knobs(path, pos, theta, n_frames):
     """Accuracy vs time of the tracker's knobs, frames decoded once into memory."""
-    from hexbug_tracking.detect import find_rings, to_gray
+    from hexbug_tracking.detect.first_frame import find_rings
+    from hexbug_tracking.detect.rings import to_gray
     from hexbug_tracking.link import SiteTracker, assign_lattice
-    from hexbug_tracking.video import open_source
+    from hexbug_tracking.io.video import open_source
 
     with open_source(path) as src:
         frames = [f for _, f in src.frames(0, n_frames - 1)]
@@ -249,7 +250,7 @@ def knobs(path, pos, theta, n_frames):
 
 def main(quick: bool = False, outdir=None) -> dict:
     """Run the benchmark; write ``track_speed.csv``, ``track_knobs.csv`` and ``track_knobs.png``."""
-    from hexbug_tracking.tracks import atomic_write
+    from hexbug_tracking.io.files import atomic_write
 
     outdir = Path(outdir) if outdir is not None else HERE / "results"
     outdir.mkdir(parents=True, exist_ok=True)
@@ -279,7 +280,7 @@ def main(quick: bool = False, outdir=None) -> dict:
                      "load_avg_1min": os.getloadavg()[0]})
         print(f"hexbug track: {n / t_all:.1f} frames/s overall, {steady:.1f} steady ({steady / fps_dec:.2f} x decode); "
               f"rmse {rmse:.4f} px, theta {th_rmse:.3f} deg", flush=True)
-        from hexbug_tracking.detect import find_rings
+        from hexbug_tracking.detect.first_frame import find_rings
 
         with _nullcap(path) as frame0:
             model = find_rings(frame0, n_expected=24).attrs["model"]
@@ -322,7 +323,7 @@ def _plot(knob, speed, path, quick):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from hexbug_tracking.tracks import atomic_write
+    from hexbug_tracking.io.files import atomic_write
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.5))
     markers = {"n_angles": "o", "iterations": "s", "search_px": "^", "downscale": "D"}

@@ -12,8 +12,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from modelfit.rail import coarse_mode_limit_cycle  # noqa: E402
-from modelfit.theory import (critical_activity, normal_form, onset_frequency,  # noqa: E402
+from modelfit.model.rail import coarse_mode_limit_cycle  # noqa: E402
+from modelfit.model.theory import (critical_activity, normal_form, onset_frequency,  # noqa: E402
                              paper_normal_form)
 
 HERE = Path(__file__).parent

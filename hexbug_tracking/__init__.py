@@ -1,15 +1,60 @@
-"""Measurement side of the active-ladder suite: video -> tracks -> observables.
+"""Measurement side of the active-ladder suite: video -> tracks table -> observables.
 
-Never imports :mod:`modelfit` (see DESIGN.md).
+The public functions are importable from here (``from hexbug_tracking import track_video``); they
+are imported on first use, so that importing the package (and ``hexbug --help``) stays fast. The
+layout, the data path and the contracts are in docs/architecture.md; this package never imports
+:mod:`modelfit`.
 """
 
-from .errors import HexbugError, LatticeError, ParameterError, TracksFileError
-from .lattice import FloppyModeWarning, Ladder, NormalModes, SpringNetwork, dynamical_matrix, normal_modes
+from __future__ import annotations
+
+import importlib
+
+from .errors import (
+    HexbugError,
+    LatticeError,
+    ParameterError,
+    SceneError,
+    TracksFileError,
+    UnstableTimeStepError,
+    VideoError,
+)
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "HexbugError", "LatticeError", "ParameterError", "TracksFileError",
-    "FloppyModeWarning", "Ladder", "NormalModes", "SpringNetwork", "dynamical_matrix", "normal_modes",
-    "__version__",
-]
+#: Public name -> module that defines it (imported on first access).
+_API = {
+    # structure and normal modes
+    "SpringNetwork": "lattice", "Ladder": "lattice", "NormalModes": "lattice", "FloppyModeWarning": "lattice",
+    "dynamical_matrix": "lattice", "normal_modes": "lattice", "DEFAULT_PRESTRETCH": "lattice",
+    # the tracks table and its metadata
+    "read_tracks": "io.tracks", "write_tracks": "io.tracks", "validate_tracks": "io.tracks",
+    "tracks_from_arrays": "io.tracks", "tracks_metadata": "io.tracks",
+    "Metadata": "io.metadata", "Structure": "io.metadata", "Camera": "io.metadata",
+    "open_source": "io.video", "sample_data_dir": "io.bundled",
+    # video -> tracks
+    "track_video": "track", "annotate_video": "annotate",
+    # tracks -> observables
+    "tracks_to_arrays": "arrays", "TrackArrays": "arrays", "lattice_frame": "geometry",
+    "LatticeFrame": "geometry", "polarizations": "observables", "mode_projections": "observables",
+    "welch_psd": "spectrum", "find_peak": "spectrum", "regime_label": "spectrum",
+    "analyze_tracks": "analysis", "Analysis": "analysis", "write_analysis": "analysis",
+    "format_analysis": "analysis",
+    "plot_polarizations": "plots", "plot_mode_projections": "plots", "plot_psd": "plots",
+    "plot_mode_shapes": "plots", "plot_analysis": "plots",
+}
+
+__all__ = ["HexbugError", "LatticeError", "ParameterError", "SceneError", "TracksFileError", "UnstableTimeStepError",
+           "VideoError", "__version__", *_API]
+
+
+def __getattr__(name):
+    if name in _API:
+        value = getattr(importlib.import_module(f"{__name__}.{_API[name]}"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_API))

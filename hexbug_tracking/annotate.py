@@ -16,8 +16,10 @@ import numpy as np
 import pandas as pd
 
 from .errors import ParameterError
-from .tracks import atomic_write
-from .video import open_source
+from .io.files import atomic_write
+from .io.tracks import as_tracks, tracks_metadata
+from .io.video import open_source
+from .progress import progress as progress_bar
 
 __all__ = ["annotate_video", "draw_annotations", "VIDEO_SUFFIXES"]
 
@@ -88,9 +90,8 @@ def annotate_video(source, tracks: pd.DataFrame, out, *, progress: bool = True, 
     -------
     Path
     """
-    from .cli import progress as _progress
-
     out = Path(out)
+    tracks = as_tracks(tracks)
     src = open_source(source)
     frames = np.sort(tracks["frame"].unique())
     n = int(tracks["node"].max()) + 1
@@ -98,17 +99,17 @@ def annotate_video(source, tracks: pd.DataFrame, out, *, progress: bool = True, 
     xs = table["x"].unstack().reindex(columns=range(n)).to_numpy()
     ys = table["y"].unstack().reindex(columns=range(n)).to_numpy()
     ths = table["theta"].unstack().reindex(columns=range(n)).to_numpy()
-    params = tracks.attrs.get("parameters") or {}
-    radius = (params.get("ring_model") or {}).get("r_out") or 20.0
+    meta = tracks_metadata(tracks)
+    radius = (meta.parameters.get("ring_model") or {}).get("r_out") or 20.0
     colours = _colours(len(frames))
     h, w = src.shape
     trail = np.zeros((h, w, 3), np.uint8)
-    fps = fps or tracks.attrs.get("fps") or 30.0
+    fps = fps or meta.fps
     suffix = out.suffix.lower()
 
     def frames_out():
         last = np.full((n, 2), np.nan)
-        for k, (i, frame) in enumerate(_progress(src.frames(int(frames[0]), int(frames[-1])), total=len(frames),
+        for k, (i, frame) in enumerate(progress_bar(src.frames(int(frames[0]), int(frames[-1])), total=len(frames),
                                                   desc="annotate", disable=None if progress else True)):
             if k >= len(frames) or i != frames[k]:
                 break

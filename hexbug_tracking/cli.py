@@ -1,35 +1,53 @@
-"""Shared pieces of the ``hexbug`` command: error handling and progress bars.
+"""The machinery of the ``hexbug`` command: a parser built lazily, and the error contract.
 
 The console entry point is :func:`modelfit.cli.main` (the model side may import the measurement
 side, never the reverse, so the one command that offers both lives there). Each subcommand is a
-module with a ``register(subparsers)`` function that adds its parser and sets ``func``; the
-subcommands are thin layers over library functions that the tests call directly.
+module of a ``commands`` package with ``NAME``, ``HELP`` and ``DESCRIPTION`` (plain strings),
+``add_arguments(parser)`` and ``main(args)``; a command module imports only the standard library at
+its top, so that ``hexbug --help`` imports nothing heavy, and only the chosen subcommand adds its
+arguments (which may need the library's defaults). Subcommands are thin layers over library
+functions that the tests call directly; a :class:`~hexbug_tracking.errors.HexbugError` is printed as
+one line on stderr, exit status 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
-
-from tqdm.auto import tqdm
 
 from .errors import HexbugError
 
-__all__ = ["run", "progress"]
+__all__ = ["build_parser", "run"]
 
 
-def progress(iterable=None, *, total=None, desc=None, disable=None, **kwargs):
-    """A tqdm progress bar on stderr; hidden when stderr is not a terminal unless forced."""
-    if disable is None:
-        disable = not sys.stderr.isatty()
-    return tqdm(iterable, total=total, desc=desc, disable=disable, leave=False, **kwargs)
+def build_parser(prog: str, description: str, command_modules, argv, *, version: str) -> argparse.ArgumentParser:
+    """The ``hexbug`` parser: every subcommand listed, the arguments of the one named in ``argv``.
 
-
-def run(parser: argparse.ArgumentParser, argv=None) -> int:
-    """Parse ``argv`` and run the chosen subcommand.
-
-    A :class:`HexbugError` is printed as one line on stderr (no traceback), exit status 2.
+    Parameters
+    ----------
+    prog, description : str
+    command_modules : sequence of str
+        Importable command modules, in the order ``--help`` lists them.
+    argv : list of str
+        The arguments to be parsed (the first one not starting with ``-`` names the subcommand).
+    version : str
     """
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--version", action="version", version=f"{prog} {version}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    chosen = next((a for a in argv if not a.startswith("-")), None)
+    for name in command_modules:
+        module = importlib.import_module(name)
+        p = subparsers.add_parser(module.NAME, help=module.HELP, description=module.DESCRIPTION)
+        if module.NAME == chosen:
+            module.add_arguments(p)
+            p.set_defaults(func=module.main)
+    return parser
+
+
+def run(parser: argparse.ArgumentParser, argv) -> int:
+    """Parse ``argv`` and run the chosen subcommand; a HexbugError is one line on stderr, status 2."""
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
         parser.print_help()
@@ -37,6 +55,6 @@ def run(parser: argparse.ArgumentParser, argv=None) -> int:
     try:
         result = args.func(args)
     except HexbugError as exc:
-        print(f"hexbug {args.command}: error: {exc}", file=sys.stderr)
+        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0 if result is None else int(result)

@@ -5,7 +5,7 @@ anchors, and bonds (pairs of node or anchor indices) with a rest length and a st
 dynamical matrix of the prestressed network and its normal modes are what both the tracker (mode
 projections of measured polarities) and the simulator (the elastic force ``-M u``) use.
 
-Conventions (see DESIGN.md): the state vector is laid out node by node, ``x`` of node ``i`` at
+Conventions (docs/architecture.md): the state vector is laid out node by node, ``x`` of node ``i`` at
 index ``2 i`` and ``y`` at ``2 i + 1``; stiffness is in units of ``k``, so that ``omega^2`` is in
 units of ``k / gamma`` (overdamped dynamics).
 """
@@ -29,7 +29,12 @@ __all__ = [
     "dynamical_matrix",
     "normal_modes",
     "ladder_mode_closed_form",
+    "DEFAULT_PRESTRETCH",
 ]
+
+#: Prestretch ``alpha = l_eq / l0`` of the ladders of the paper (~1.28): the default wherever a
+#: structure does not say its own.
+DEFAULT_PRESTRETCH = 1.28
 
 #: Eigenvalues below this (in units of k) count as zero (floppy) modes.
 ZERO_MODE_TOL = 1e-10
@@ -148,7 +153,7 @@ class SpringNetwork:
         return node // self.shape[1], node % self.shape[1]
 
 
-def Ladder(width: int, length: int, prestretch: float = 1.28, *, spacing: float = 1.0,
+def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, spacing: float = 1.0,
            stiffness: float = 1.0, rung_stiffness: float | None = None) -> SpringNetwork:
     """The active ladder: W rows x L free columns on a square lattice, clamped at both ends.
 
@@ -156,8 +161,8 @@ def Ladder(width: int, length: int, prestretch: float = 1.28, *, spacing: float 
     spacing ``l_eq``; each of the W rows is a chain of L free nodes tied at both ends, by one more
     spring each, to a clamped anchor one spacing outside the ladder (the clamped bars of the
     experiment). The ``(L + 1)`` longitudinal springs of each row have rest length
-    ``l0 = l_eq / alpha`` and so are stretched by ``alpha = prestretch`` (the paper's ~1.28); the
-    rungs joining neighbouring rows are at their rest length (nothing holds the ladder open across
+    ``l0 = l_eq / alpha`` and so are stretched by ``alpha = prestretch`` (:data:`DEFAULT_PRESTRETCH`);
+    the rungs joining neighbouring rows are at their rest length (nothing holds the ladder open across
     its width). This is the reading under which the lowest mode is the first in-phase transverse
     mode with ``omega_1^2 = 4 (1 - 1/alpha) sin^2(pi / (2 (L + 1))) ~ 0.0127`` for L = 12, as in the
     paper ("~ 0.01"), and the transverse stiffness does not depend on W, as the paper notes for the

@@ -26,9 +26,10 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-from .detect import RingModel, measure_rings, N_ANGLES, to_gray
+from .detect.first_frame import circle_kernels
+from .detect.measure import measure_rings
+from .detect.rings import N_ANGLES, RingModel, to_gray
 from .errors import LatticeError
-from .first_frame import _circle_kernels
 
 __all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH"]
 
@@ -204,7 +205,7 @@ class SiteTracker:
     spacing : float
         Lattice spacing (pixels).
     n_angles, iterations : int
-        Passed to :func:`~hexbug_tracking.detect.measure_rings`.
+        Passed to :func:`~hexbug_tracking.detect.measure.measure_rings`.
     engine : {"auto", "numpy", "numba"}
     """
 
@@ -220,7 +221,7 @@ class SiteTracker:
         self.n_angles = int(n_angles)
         self.iterations = int(iterations)
         self.engine = engine
-        self._kernels = _circle_kernels(model.r_out)
+        self._kernels = circle_kernels(model.r_out)
 
     # -- state that a resumed run restores
     def state(self) -> dict:

@@ -6,7 +6,7 @@
   the reason why there is none ("no peak" when the spectrum is largest at the lowest frequencies).
 - :func:`regime_label`: disordered / frozen-polarized / oscillating, with the numbers that decided.
 
-All inputs must be gap-free (no NaN): :func:`hexbug_tracking.observables.analyze_tracks` builds
+All inputs must be gap-free (no NaN): :func:`hexbug_tracking.analysis.analyze_tracks` builds
 such a series from tracks with missing detections.
 """
 

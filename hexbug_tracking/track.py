@@ -22,15 +22,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import __version__
-from .cli import progress as _progress
-from .detect import N_ANGLES, RingModel, is_black, measure_rings, to_gray
+from .detect.first_frame import find_rings, parse_color
+from .detect.measure import measure_rings
+from .detect.rings import N_ANGLES, RingModel, is_black, to_gray
 from .engine import resolve_engine
-from .first_frame import find_rings, parse_color
 from .errors import ParameterError, VideoError
+from .io.files import atomic_write
+from .io.metadata import Metadata, Structure
+from .io.tracks import tracks_from_arrays
+from .io.video import FrameSource, TruncatedVideoError, open_source
+from .lattice import DEFAULT_PRESTRETCH
 from .link import SiteTracker, assign_lattice, resolve_heading
-from .tracks import COLUMNS, atomic_write
-from .video import FrameSource, TruncatedVideoError, open_source
+from .progress import progress as progress_bar
 
 __all__ = ["track_video", "summarize", "DEFAULT_CHUNK"]
 
@@ -90,7 +93,20 @@ def _prefetch(source: FrameSource, first: int, last: int, depth: int, gray: bool
         t.join()
 
 
-def _check_options(source, width, length, first, last, chunk, contrast, roi, n_angles):
+def _parse_roi(roi):
+    """(x, y, w, h) from a sequence or the text ``"x,y,w,h"`` (pixels), or None."""
+    if roi is None:
+        return None
+    try:
+        vals = [int(float(v)) for v in (roi.split(",") if isinstance(roi, str) else roi)]
+    except (TypeError, ValueError):
+        vals = []
+    if len(vals) != 4:
+        raise ParameterError(f"--roi needs x,y,w,h (four integers, pixels), got {roi!r}")
+    return vals
+
+
+def _check_options(source, width, length, first, last, chunk, contrast, n_angles):
     if n_angles < 16:
         raise ParameterError(f"--rays must be at least 16 (rays cast per ring), got {n_angles}")
     for name, v in (("width", width), ("length", length)):
@@ -105,27 +121,33 @@ def _check_options(source, width, length, first, last, chunk, contrast, roi, n_a
         raise ParameterError(f"--last {last} is before --first {first}")
     if chunk < 1:
         raise ParameterError(f"chunk must be >= 1 frame, got {chunk}")
-    if roi is not None and len(roi) != 4:
-        raise ParameterError(f"--roi needs x,y,w,h (four integers), got {roi!r}")
 
 
-def _rows(frame_idx, fps, res, width, length):
-    n = width * length
-    node = np.arange(n)
-    return {"frame": np.full(n, frame_idx), "time": np.full(n, frame_idx / fps), "node": node,
-            "row": node // length, "col": node % length, "x": res["x"], "y": res["y"], "theta": res["theta"]}
+#: What is kept of each frame, node by node.
+_MEASURED = ("x", "y", "theta")
 
 
-def _nan_rows(frame_idx, fps, width, length):
-    n = width * length
+def _record(frame_idx, res):
+    """One frame's measurements: its number and the (N,) arrays of :data:`_MEASURED`."""
+    return (int(frame_idx), *(np.asarray(res[k], float) for k in _MEASURED))
+
+
+def _nan_record(frame_idx, n):
     nan = np.full(n, np.nan)
-    return _rows(frame_idx, fps, {"x": nan, "y": nan, "theta": nan}, width, length)
+    return _record(frame_idx, dict.fromkeys(_MEASURED, nan))
 
 
-def _concat(rows):
-    if not rows:
-        return pd.DataFrame({c: [] for c in COLUMNS})
-    return pd.DataFrame({c: np.concatenate([r[c] for r in rows]) for c in COLUMNS})
+def _chunk_frame(records) -> pd.DataFrame:
+    """Records as a long table (frame, node, x, y, theta): what a chunk file of a resumable run holds."""
+    n = len(records[0][1])
+    return pd.DataFrame({"frame": np.repeat([r[0] for r in records], n), "node": np.tile(np.arange(n), len(records)),
+                         **{k: np.concatenate([r[1 + j] for r in records]) for j, k in enumerate(_MEASURED)}})
+
+
+def _chunk_records(df: pd.DataFrame, n: int) -> list:
+    frames = df["frame"].to_numpy()[::n]
+    values = [df[k].to_numpy(float).reshape(len(frames), n) for k in _MEASURED]
+    return [(int(f), *(v[i] for v in values)) for i, f in enumerate(frames)]
 
 
 def _fingerprint(source, opts):
@@ -168,7 +190,7 @@ def summarize(table: pd.DataFrame, *, elapsed: float | None = None) -> dict:
 def track_video(source, *, width: int, length: int, ring_radius_px: float | None = None, contrast: str = "auto",
                 roi=None, marker_color=None, first: int = 0, last: int | None = None, chunk: int = DEFAULT_CHUNK,
                 resume_dir=None, progress: bool = True, fps: float | None = None, n_angles: int = N_ANGLES,
-                iterations: int = 1, engine: str = "auto") -> pd.DataFrame:
+                iterations: int = 1, prestretch: float = DEFAULT_PRESTRETCH, engine: str = "auto") -> pd.DataFrame:
     """Track the rings and Hexbugs of a video of a W x L active ladder.
 
     Parameters
@@ -181,7 +203,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         Outer ring radius (pixels) if known; found automatically otherwise.
     contrast : {"auto", "dark", "light"}
         Dark rings on a light floor, light rings on a dark floor, or automatic.
-    roi : (x, y, w, h), optional
+    roi : (x, y, w, h) or str "x,y,w,h", optional
         Region where the rings are on the first frame (pixels).
     marker_color : str or (R, G, B), optional
         Head-marker colour; automatic by default (the most saturated colour inside the rings).
@@ -197,41 +219,54 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         Frame rate (frames per second) overriding the container's (an image folder says 30).
     n_angles, iterations : int
         Rays per ring and most ray-casting passes per frame (accuracy vs time, see
-        ``benchmarks/results/track_knobs.png``: a second pass did not change the accuracy there, the
-        first frame always gets several).
+        ``benchmarks/REPORT.md``: a second pass did not change the accuracy there, the first frame
+        always gets several).
+    prestretch : float
+        Prestretch of the filmed ladder, stored in the metadata (the video cannot tell it).
     engine : {"auto", "numpy", "numba"}
 
     Returns
     -------
     DataFrame
-        The tracks table (DESIGN.md), one row per (frame, node), NaN where a node was not seen.
-        ``attrs``: fps, width, length, units="px", source, software_version, parameters (options and
-        the ring model), first_frame_positions (node centres on the first frame; not the mechanical reference), lattice_angle_deg,
-        spacing_px, summary (see :func:`summarize`).
+        The tracks table (docs/architecture.md), one row per (frame, node), NaN where a node was not
+        seen. Its metadata: producer ``"hexbug track"``, units px and s, the structure, the options
+        and the ring model (``parameters``), and a ``summary`` (:func:`summarize`, plus
+        ``first_frame_positions``, the node centres on the first frame, ``spacing_px`` and
+        ``lattice_angle_deg``).
 
     Raises
     ------
     VideoError
         Missing file, not a video, zero frames, frames all black; a truncated file raises
-        :class:`~hexbug_tracking.video.TruncatedVideoError` whose ``partial`` holds the tracks of the
-        frames that could be read.
+        :class:`~hexbug_tracking.io.video.TruncatedVideoError` whose ``partial`` holds the tracks of
+        the frames that could be read.
     LatticeError
         The number of rings found is not W x L (the message lists where they are).
     ParameterError
         Bad options.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import sample_data_dir, tracks_metadata
+    >>> tracks = track_video(sample_data_dir() / "sample_scene" / "video.mp4", width=2, length=12, last=29,
+    ...                      progress=False)
+    >>> len(tracks), tracks_metadata(tracks).summary["found_per_frame_min"]
+    (720, 24)
     """
     t_start = time.perf_counter()
     src = open_source(source, fps=fps)
     try:
-        _check_options(src, width, length, first, last, chunk, contrast, roi, n_angles)
+        _check_options(src, width, length, first, last, chunk, contrast, n_angles)
+        roi = _parse_roi(roi)
         marker_bgr = parse_color(marker_color)
         fps_ = float(src.fps)
+        n = width * length
         last_ = len(src) - 1 if last is None else min(int(last), len(src) - 1)
         opts = {"width": int(width), "length": int(length), "ring_radius_px": ring_radius_px, "contrast": contrast,
-                "roi": list(roi) if roi is not None else None, "marker_color": marker_bgr, "first": int(first),
-                "last": last_, "chunk": int(chunk), "n_angles": int(n_angles), "iterations": int(iterations)}
+                "roi": roi, "marker_color": marker_bgr, "first": int(first), "last": last_, "chunk": int(chunk),
+                "n_angles": int(n_angles), "iterations": int(iterations)}
         resume = Path(resume_dir) if resume_dir is not None else None
-        done_rows: list[dict] = []
+        done: list[tuple] = []
         tracker = None
         model = lattice_info = None
         start = int(first)
@@ -242,12 +277,11 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                                      "without --resume")
             chunks = sorted(resume.glob("chunk_*.parquet"))
             for c in chunks:
-                df = pd.read_parquet(c)
-                done_rows.append({k: df[k].to_numpy() for k in COLUMNS})
+                done.extend(_chunk_records(pd.read_parquet(c), n))
             model = RingModel(**{k: (tuple(v) if k == "marker" and v is not None else v)
                                  for k, v in manifest["model"].items()})
             lattice_info = manifest["lattice"]
-            tracker = SiteTracker(lattice_info["first_frame_positions"], np.full(width * length, np.nan), model,
+            tracker = SiteTracker(lattice_info["first_frame_positions"], np.full(n, np.nan), model,
                                   lattice_info["spacing_px"], n_angles=n_angles, iterations=iterations, engine=engine)
             if chunks:
                 last_chunk = chunks[-1]
@@ -258,45 +292,46 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                 start = int(manifest["start_frame"])
         frames_iter = _prefetch(src, start, last_, depth=_prefetch_depth(src.shape),
                                 gray=resolve_engine(engine) != "numba")
-        rows: list[dict] = []
+        records: list[tuple] = []
         n_total = last_ - int(first) + 1
-        bar = _progress(total=n_total, desc="hexbug track", disable=None if progress else True)
+        bar = progress_bar(total=n_total, desc="hexbug track", disable=None if progress else True)
         bar.update(start - int(first))
         next_frame = start
+        finish = dict(src=src, fps=fps_, structure=Structure(int(width), int(length), float(prestretch)), opts=opts,
+                      t_start=t_start)
         try:
             for i, frame, gray in frames_iter:
                 if tracker is None:
                     if is_black(frame):
-                        rows.append(_nan_rows(i, fps_, width, length))
+                        records.append(_nan_record(i, n))
                     else:
                         tracker, model, lattice_info = _initialise(frame, src, width, length, ring_radius_px,
                                                                    contrast, roi, marker_bgr, n_angles, iterations,
                                                                    engine)
                         if resume is not None:
                             _write_manifest(resume, src, opts, model, lattice_info, start_frame=int(first))
-                        rows.append(_rows(i, fps_, tracker.step(frame, gray), width, length))
+                        records.append(_record(i, tracker.step(frame, gray)))
                 else:
-                    rows.append(_rows(i, fps_, tracker.step(frame, gray), width, length))
+                    records.append(_record(i, tracker.step(frame, gray)))
                 next_frame = i + 1
                 bar.update(1)
                 if resume is not None and tracker is not None and (next_frame - int(first)) % chunk == 0:
-                    _write_chunk(resume, rows, tracker, next_frame)
-                    done_rows.extend(rows)
-                    rows = []
+                    _write_chunk(resume, records, tracker, next_frame)
+                    done.extend(records)
+                    records = []
         except TruncatedVideoError as exc:
-            done_rows.extend(rows)
+            done.extend(records)
             if tracker is None:
                 raise VideoError(f"{exc}; no ring could be tracked before it stopped") from None
-            exc.partial = _finish(done_rows, src, fps_, width, length, opts, model, lattice_info, t_start)
-            exc.partial.attrs["truncated_at"] = exc.frames_read
+            exc.partial = _finish(done, model=model, lattice_info=lattice_info, truncated_at=exc.frames_read, **finish)
             raise
         finally:
             bar.close()
-        done_rows.extend(rows)
+        done.extend(records)
         if tracker is None:
             raise VideoError(f"{src.path}: frames are all black (frames {first}..{last_}, every pixel below 8 grey "
                              "levels); check the exposure or the file")
-        table = _finish(done_rows, src, fps_, width, length, opts, model, lattice_info, t_start)
+        table = _finish(done, model=model, lattice_info=lattice_info, **finish)
         if resume is not None and resume.exists():
             shutil.rmtree(resume, ignore_errors=True)
         return table
@@ -329,25 +364,26 @@ def _write_manifest(resume, src, opts, model, lattice_info, *, start_frame):
     atomic_write(resume / _MANIFEST, lambda tmp: Path(tmp).write_text(json.dumps(data)))
 
 
-def _write_chunk(resume, rows, tracker, next_frame):
-    df = _concat(rows)
-    name = f"chunk_{int(df['frame'].iloc[0]):09d}"
+def _write_chunk(resume, records, tracker, next_frame):
+    df = _chunk_frame(records)
+    name = f"chunk_{records[0][0]:09d}"
     state = {"next_frame": int(next_frame), "tracker": tracker.state()}
     atomic_write(resume / f"{name}.state.json", lambda tmp: Path(tmp).write_text(json.dumps(state)))
     atomic_write(resume / f"{name}.parquet", lambda tmp: df.to_parquet(tmp, index=False))
 
 
-def _finish(rows, src, fps_, width, length, opts, model, lattice_info, t_start):
-    table = _concat(rows)
-    for c in ("frame", "node", "row", "col"):
-        table[c] = table[c].astype(np.int64)
-    table = table.sort_values(["frame", "node"], kind="stable").reset_index(drop=True)
-    elapsed = time.perf_counter() - t_start
-    table.attrs = {"fps": fps_, "width": int(width), "length": int(length), "units": "px", "source": str(src.path),
-                   "software_version": __version__,
-                   "parameters": {**opts, "ring_model": asdict(model) if model is not None else None},
-                   "first_frame_positions": (lattice_info or {}).get("first_frame_positions"),
-                   "spacing_px": (lattice_info or {}).get("spacing_px"),
-                   "lattice_angle_deg": (lattice_info or {}).get("lattice_angle_deg"),
-                   "summary": summarize(table, elapsed=elapsed)}
+def _finish(records, *, src, fps, structure, opts, model, lattice_info, t_start, truncated_at=None):
+    """The tracks table of the records (one per frame), with the tracker's metadata."""
+    records = sorted(records, key=lambda r: r[0])
+    frames = np.array([r[0] for r in records], dtype=np.int64)
+    x, y, theta = (np.array([r[1 + j] for r in records]).reshape(len(records), structure.n_nodes)
+                   for j in range(len(_MEASURED)))
+    meta = Metadata(structure=structure, fps=fps, units="px", time_unit="s", source=str(src.path),
+                    producer="hexbug track",
+                    parameters={**opts, "ring_model": asdict(model) if model is not None else None})
+    table = tracks_from_arrays(np.stack([x, y], axis=-1), theta, meta, frames=frames)
+    summary = {**summarize(table, elapsed=time.perf_counter() - t_start), **(lattice_info or {})}
+    if truncated_at is not None:
+        summary["truncated_at"] = int(truncated_at)
+    table.attrs["metadata"] = meta.replace(summary=summary)
     return table

@@ -1,16 +1,17 @@
-"""The ``hexbug`` console command: one entry point, one subcommand per capability."""
+"""The ``hexbug`` console command: one entry point, one subcommand per capability.
+
+The parser lists every subcommand from the light command modules and adds the arguments of the
+chosen one only (see :mod:`hexbug_tracking.cli`), so ``hexbug --help`` imports nothing heavy.
+"""
 
 from __future__ import annotations
 
-import argparse
-import importlib
-
 from hexbug_tracking import __version__
-from hexbug_tracking.cli import run
+from hexbug_tracking.cli import build_parser, run
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "COMMAND_MODULES"]
 
-#: Modules that provide a ``register(subparsers)`` function, in the order shown by ``--help``.
+#: The command modules, in the order ``hexbug --help`` lists them.
 COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
     "hexbug_tracking.commands.track",
@@ -18,6 +19,8 @@ COMMAND_MODULES = (
     "modelfit.commands.simulate",
     "modelfit.commands.scene",
     "modelfit.commands.sweep",
+    "modelfit.commands.report",
+    "modelfit.commands.track_batch",
     "modelfit.commands.demo",
     "modelfit.commands.fit",
     "modelfit.commands.compare",
@@ -25,19 +28,14 @@ COMMAND_MODULES = (
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="hexbug", description="Active-ladder analysis suite: tracking, "
-                                     "normal modes, observables, simulation and model fits.")
-    parser.add_argument("--version", action="version", version=f"hexbug {__version__}")
-    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        importlib.import_module(name).register(subparsers)
-    return parser
-
-
 def main(argv=None) -> int:
     """Run ``hexbug`` with ``argv`` (default: the process arguments); returns the exit status."""
-    return run(build_parser(), argv)
+    import sys
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser("hexbug", "Active-ladder analysis suite: tracking, normal modes, observables, simulation "
+                          "and model fits.", COMMAND_MODULES, argv, version=__version__)
+    return run(parser, argv)
 
 
 if __name__ == "__main__":

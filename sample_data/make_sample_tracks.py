@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from hexbug_tracking import __version__
+from hexbug_tracking.io.metadata import Metadata, Structure
+from hexbug_tracking.io.tracks import tracks_from_arrays, write_tracks
 from hexbug_tracking.lattice import Ladder, normal_modes
-from hexbug_tracking.tracks import write_tracks
 
 SEED = 20240612
 WIDTH, LENGTH, PRESTRETCH = 2, 12, 1.28
@@ -48,7 +48,7 @@ MISSING_FRACTION = 0.01
 
 
 def make_sample_tracks(seed: int = SEED) -> pd.DataFrame:
-    """The sample tracks table (pixels, seconds) with its truth in ``attrs["parameters"]``."""
+    """The sample tracks table (pixels, seconds) with its truth in the metadata's ``parameters``."""
     rng = np.random.default_rng(seed)
     network = Ladder(WIDTH, LENGTH, PRESTRETCH)
     phi1 = normal_modes(network).vectors[:, 0].reshape(-1, 2)  # (N, 2) par, perp
@@ -72,21 +72,16 @@ def make_sample_tracks(seed: int = SEED) -> pd.DataFrame:
     missing[600:602, rng.choice(n, size=20, replace=False)] = True
     pos[missing] = np.nan
     theta[missing] = np.nan
-    frame, node = np.divmod(np.arange(N_FRAMES * n), n)
-    table = pd.DataFrame({"frame": frame, "time": t[frame], "node": node, "row": node // LENGTH,
-                          "col": node % LENGTH, "x": pos[..., 0].ravel(), "y": pos[..., 1].ravel(),
-                          "theta": theta.ravel()})
-    table.attrs = {
-        "fps": FPS, "width": WIDTH, "length": LENGTH, "units": "px",
-        "source": "synthetic: sample_data/make_sample_tracks.py", "software_version": __version__,
-        "parameters": {"seed": seed, "prestretch": PRESTRETCH, "f_osc_hz": F_OSC, "rotation_deg": ROTATION_DEG,
-                       "spacing_px": SPACING_PX, "origin_px": list(ORIGIN_PX), "polarity_noise": POLARITY_NOISE,
-                       "displacement_amplitude": DISPLACEMENT_AMPLITUDE,
-                       "localisation_noise_px": LOCALISATION_NOISE_PX, "missing_fraction": MISSING_FRACTION,
-                       "oscillating_mode": 1, "regime": "oscillating",
-                       "true_reference_positions": reference.tolist()},
-    }
-    return table
+    meta = Metadata(
+        structure=Structure(WIDTH, LENGTH, PRESTRETCH), fps=FPS, units="px", time_unit="s",
+        source="synthetic: sample_data/make_sample_tracks.py", producer="sample_data/make_sample_tracks.py",
+        parameters={"seed": seed, "f_osc_hz": F_OSC, "rotation_deg": ROTATION_DEG,
+                    "spacing_px": SPACING_PX, "origin_px": list(ORIGIN_PX), "polarity_noise": POLARITY_NOISE,
+                    "displacement_amplitude": DISPLACEMENT_AMPLITUDE,
+                    "localisation_noise_px": LOCALISATION_NOISE_PX, "missing_fraction": MISSING_FRACTION,
+                    "oscillating_mode": 1, "regime": "oscillating",
+                    "true_reference_positions": reference.tolist()})
+    return tracks_from_arrays(pos, theta, meta, time=t)
 
 
 def main() -> Path:

@@ -20,7 +20,7 @@ def network():
 def simulated_tracks(pi, noise, *, frames=10_000, save_every=20, seed=0, replicas=None, px_per_la=None,
                      burn_frames=0):
     """Tracks straight from the simulator (dt = 0.01, a frame every ``save_every`` steps)."""
-    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+    from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
 
     net = network()
     traj = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=save_every * (frames - 1 + burn_frames),
@@ -58,7 +58,7 @@ def add_localization_noise(table, sigma_px, *, seed, body_px=BODY_PX):
 
 def euler_reference(pi, noise, *, frames, save_every, dt=0.01, seed=0):
     """Plain Euler-Maruyama of eq:N_harmonic_approx with a dense M (the reference, independent of
-    modelfit.simulate). Returns (u (T, N, 2), theta (T, N), frame interval)."""
+    modelfit.model.simulate). Returns (u (T, N, 2), theta (T, N), frame interval)."""
     net = network()
     m = dynamical_matrix(net).toarray()
     n = net.n_nodes

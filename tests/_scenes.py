@@ -1,4 +1,4 @@
-"""Test frames with exact ground truth, drawn by the scene renderer (modelfit.render).
+"""Test frames with exact ground truth, drawn by the scene renderer (modelfit.scenes.render).
 
 Only the tests import modelfit; the tracker itself never does. ``ladder_video`` draws a W x L ladder
 whose nodes wander smoothly (a few pixels) and whose Hexbugs turn, through the scene's camera mapping,
@@ -14,9 +14,9 @@ import cv2
 import numpy as np
 
 from hexbug_tracking.lattice import Ladder
-from modelfit.effects import ImagingChain, visibility
-from modelfit.render import render_frame
-from modelfit.scene import camera_mapping, parse_scene, render_style
+from modelfit.scenes.effects import ImagingChain, visibility
+from modelfit.scenes.render import render_frame
+from modelfit.scenes.scene import camera_mapping, parse_scene, render_style
 
 
 def ladder_video(*, width=2, length=12, n_frames=8, resolution=(1280, 720), px_per_cm=10.0, rotation_deg=0.0,
@@ -80,8 +80,8 @@ def write_folder(frames, folder, *, ext="png"):
 
 
 def write_h264(frames, path, *, fps=30.0, crf=18):
-    """Encode (T, H, W, 3) uint8 BGR frames as H.264 with the suite's own writer (:mod:`modelfit.h264`)."""
-    from modelfit.h264 import write_h264 as _write_h264
+    """Encode (T, H, W, 3) uint8 BGR frames as H.264 with the suite's own writer (:mod:`modelfit.scenes.h264`)."""
+    from modelfit.scenes.h264 import write_h264 as _write_h264
 
     h, w = frames.shape[1:3]
     return _write_h264(list(frames), path, size=(w, h), fps=fps, crf=crf)

@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hexbug_tracking.commands.analyze import OUTPUT_FILES
-from hexbug_tracking.tracks import read_tracks
+from hexbug_tracking.analysis import OUTPUT_FILES
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
 from modelfit.cli import main
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "sample_tracks.parquet"
@@ -45,7 +45,7 @@ def test_summary_numbers_match_the_sample_truth(sample_run):
     text = (sample_run / "summary.json").read_text()
     s = json.loads(text)  # strict JSON: NaN would not even parse with allow_nan off below
     json.dumps(s, allow_nan=False)
-    truth = read_tracks(SAMPLE).attrs["parameters"]
+    truth = tracks_metadata(read_tracks(SAMPLE)).parameters
     assert s["regime"] == truth["regime"] == "oscillating"
     assert abs(s["peak_frequency"] - truth["f_osc_hz"]) < s["psd_frequency_resolution"] / 2
     assert s["peak_angular_frequency"] == pytest.approx(2 * np.pi * s["peak_frequency"])

@@ -11,7 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from modelfit.bench import BENCHMARKS, Benchmark, footer, machine_info, pareto_front, run_bench, run_benchmark
+from modelfit.bench.machine import footer, machine_info
+from modelfit.bench.report import pareto_front
+from modelfit.bench.run import BENCHMARKS, Benchmark, run_bench, run_benchmark
 from modelfit.cli import main as hexbug
 
 
@@ -121,7 +123,7 @@ def check_report(out):
     for heading in ["Summary", "Benchmarks run"] + [b.title for b in BENCHMARKS]:
         assert f"\n## {heading}\n" in text
     runs = {r["benchmark"]: r for r in summary["runs"]}
-    from modelfit.bench import benchmarks_dir
+    from modelfit.bench.run import benchmarks_dir
 
     for b in BENCHMARKS:  # every benchmark whose script exists ran to the end
         exists = (benchmarks_dir() / b.script).is_file()

@@ -7,10 +7,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hexbug_tracking.commands.analyze import OUTPUT_FILES
-from hexbug_tracking.tracks import read_tracks
+from hexbug_tracking.analysis import OUTPUT_FILES
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
+from modelfit import demo
 from modelfit.cli import main
-from modelfit.commands import demo
 
 SAMPLE_DIR = Path(__file__).resolve().parents[1] / "sample_data"
 
@@ -56,8 +56,10 @@ def test_sample_file_is_small_and_reproduced_by_its_script():
     made = module.make_sample_tracks()
     stored = read_tracks(path)
     pd.testing.assert_frame_equal(stored.reset_index(drop=True), made.reset_index(drop=True), check_dtype=False)
-    truth = stored.attrs["parameters"]
-    assert stored.attrs["width"] == 2 and stored.attrs["length"] == 12 and stored.attrs["fps"] == 20.0
+    meta = tracks_metadata(stored)
+    truth = meta.parameters
+    assert (meta.structure.width, meta.structure.length, meta.fps) == (2, 12, 20.0)
+    assert meta.schema_version == 1 and meta.producer == "sample_data/make_sample_tracks.py"
     # the documented missing detections are there
     missing = stored["x"].isna().to_numpy().reshape(1000, 24)
     assert missing[300:303, 5].all() and (missing[600:602].sum(axis=1) >= 20).all()

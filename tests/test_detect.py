@@ -9,9 +9,11 @@ clean frame a ring offers ~160 edge points (96 rays, two edges, minus those a sp
 
 import numpy as np
 import pytest
-
 from _scenes import ladder_video
-from hexbug_tracking.detect import find_rings, measure_rings, parse_color, to_gray
+
+from hexbug_tracking.detect.first_frame import find_rings, parse_color
+from hexbug_tracking.detect.measure import measure_rings
+from hexbug_tracking.detect.rings import to_gray
 from hexbug_tracking.errors import LatticeError, ParameterError, VideoError
 from hexbug_tracking.link import assign_lattice, resolve_heading
 
@@ -66,7 +68,7 @@ def test_fast_scale_scan_equals_full_scan(monkeypatch, px_per_cm):
     rings of 10 px (3.5 px/cm, the thinnest wall the renderer draws), and the same as the full scan.
     (A frame where it finds another count than expected goes on to the full scan:
     ``test_missing_rings_found_count``.)"""
-    from hexbug_tracking import first_frame
+    from hexbug_tracking.detect import first_frame
 
     frames, pos, theta, vis = ladder_video(n_frames=1, seed=6, px_per_cm=px_per_cm, **SMALL)
     fast = find_rings(frames[0], n_expected=8)
@@ -277,7 +279,7 @@ def test_assign_lattice_wrong_shape():
 def test_coarse_centres_known_ring_and_candidates_off_the_frame():
     """First-frame coarse centres: a drawn ring's centre to ~0.5 px; candidates whose rays fall off
     the frame keep their position (and raise no warning)."""
-    from hexbug_tracking.first_frame import _coarse_centres
+    from hexbug_tracking.detect.first_frame import _coarse_centres
 
     yy, xx = np.mgrid[:100, :100]
     rho = np.hypot(xx - 50, yy - 50)

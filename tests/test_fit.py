@@ -10,11 +10,11 @@ import math
 
 import numpy as np
 import pytest
+from _fitdata import PX_PER_LA, L, W, add_localization_noise, euler_reference, network, simulated_tracks
 
-from modelfit._fit_kernels import _grams_numba, _grams_numpy
-from modelfit.fit_direct import estimate_direct, fit_direct
-
-from _fitdata import W, L, PX_PER_LA, add_localization_noise, euler_reference, network, simulated_tracks
+from hexbug_tracking.io.tracks import tracks_metadata
+from modelfit.fit._kernels import grams_numba, grams_numpy
+from modelfit.fit.direct import estimate_direct, fit_direct
 
 OMEGA1_SQ = 0.012713
 
@@ -40,7 +40,7 @@ def _check(est, truth, max_rel_se, name):
 @pytest.mark.parametrize("pi, noise, max_rel_se", CASES)
 def test_direct_fit_recovers_pi_and_d(pi, noise, max_rel_se):
     table = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=101)
-    fit = fit_direct(table, width=W, length=L)
+    fit = fit_direct(table)
     _check(fit.Pi, pi, max_rel_se, "Pi")
     _check(fit.D, noise, 0.006, "D")          # D from 2.4e5 increments: floor sqrt(2/n) = 0.29 %
     kappa = fit.physical["kappa"]
@@ -52,15 +52,15 @@ def test_direct_fit_recovers_pi_and_d(pi, noise, max_rel_se):
 def test_direct_fit_in_pixels_and_seconds_gives_the_same_dimensionless_numbers():
     """A camera scale and a time unit change v0, kappa, l_a, D_r but not Pi, D."""
     table = simulated_tracks(0.3, 0.1, frames=4000, save_every=20, seed=3)
-    ref = fit_direct(table, width=W, length=L)
+    ref = fit_direct(table)
     scaled = table.copy()
-    scaled.attrs = {k: v for k, v in table.attrs.items() if k != "reference_positions"}
-    scaled.attrs["units"] = "px"
-    scaled.attrs["fps"] = table.attrs["fps"] * 4.0                  # 4 model time units per second
+    meta = tracks_metadata(table)
+    scaled.attrs = {"metadata": meta.replace(units="px", time_unit="s", reference_positions=None,
+                                             fps=meta.fps * 4.0)}  # 4 model time units per second
     scaled["x"] = scaled["x"] * 7.0 + 30.0
     scaled["y"] = scaled["y"] * 7.0 + 50.0
     scaled["time"] = scaled["time"] / 4.0
-    fit = fit_direct(scaled, width=W, length=L)
+    fit = fit_direct(scaled)
     assert fit.physical["kappa"].value == pytest.approx(4.0 * ref.physical["kappa"].value, rel=3e-3)
     assert fit.physical["l_a"].value == pytest.approx(7.0 * ref.physical["l_a"].value, rel=0.05)
     assert fit.physical["v0"].unit == "px/s" and fit.physical["D_r"].unit == "1/s"
@@ -69,7 +69,7 @@ def test_direct_fit_in_pixels_and_seconds_gives_the_same_dimensionless_numbers()
 
 
 def test_direct_fit_matches_a_plain_dense_euler_reference():
-    """The estimator on data from an independent dense-matrix Euler loop (not modelfit.simulate)."""
+    """The estimator on data from an independent dense-matrix Euler loop (not modelfit.model.simulate)."""
     u, theta, frame_dt = euler_reference(0.3, 0.1, frames=1500, save_every=10, seed=7)
     net = network()
     fit = estimate_direct(net.positions[None] + u, theta, dt=frame_dt, network=net, reference=net.positions,
@@ -85,8 +85,8 @@ def test_localization_noise_is_corrected(sigma_px):
     pi, noise = 0.053, 1e-3
     clean = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=202, px_per_la=PX_PER_LA)
     table = add_localization_noise(clean, sigma_px, seed=5)
-    fit = fit_direct(table, width=W, length=L)
-    raw = fit_direct(table, width=W, length=L, noise_correction="off")
+    fit = fit_direct(table)
+    raw = fit_direct(table, noise_correction="off")
     assert fit.diagnostics["noise_correction"] is True
     _check(fit.Pi, pi, 0.05, "Pi")
     _check(fit.D, noise, 0.02, "D")
@@ -103,7 +103,7 @@ def test_localization_noise_is_corrected(sigma_px):
 
 def _spread_ratio(n_rep, frames, seed):
     tables = simulated_tracks(0.3, 0.1, frames=frames, save_every=20, seed=seed, replicas=n_rep)
-    d = np.array([fit_direct(t, width=W, length=L).D.value for t in tables])
+    d = np.array([fit_direct(t).D.value for t in tables])
     n_inc = (frames - 1) * W * L
     return np.std(d / 0.1, ddof=1) / math.sqrt(2.0 / n_inc)
 
@@ -131,8 +131,8 @@ def test_gram_kernels_agree():
     a = np.exp(-rng.uniform(0.01, 3, 6))
     w0, w1 = rng.uniform(0.1, 1, 6), rng.uniform(0.1, 1, 6)
     starts = np.array([0, 70, 150, 220])
-    g1 = _grams_numpy(q, p, obs, a, w0, w1, starts)
-    g2 = _grams_numba(q, p, obs, a, w0, w1, starts)
+    g1 = grams_numpy(q, p, obs, a, w0, w1, starts)
+    g2 = grams_numba(q, p, obs, a, w0, w1, starts)
     np.testing.assert_allclose(g2, g1, rtol=1e-10, atol=1e-10)
 
 
@@ -146,7 +146,7 @@ def test_accuracy_and_coverage_over_seeds(pi, noise, max_rel_se):
     seeds: 85-100 %). Measured (seed 909): median |error| of Pi 8.5 / 2.1 / 2.7 / 2.8 / 1.7 %, of D
     0.21-0.25 %, coverage Pi 1.00 / 0.90 / 0.90 / 0.95 / 0.97, D 0.95-0.97 (cases in CASES order)."""
     tables = simulated_tracks(pi, noise, frames=10_000, save_every=20, seed=909, replicas=40)
-    fits = [fit_direct(t, width=W, length=L) for t in tables]
+    fits = [fit_direct(t) for t in tables]
     pe = np.array([abs(f.Pi.value / pi - 1) if f.Pi else np.inf for f in fits])
     de = np.array([abs(f.D.value / noise - 1) for f in fits])
     pse = np.median([f.Pi.se / pi for f in fits])
@@ -165,7 +165,7 @@ def test_accuracy_and_coverage_over_seeds(pi, noise, max_rel_se):
 def test_separate_stiffness_factor_is_one_for_the_ideal_ladder():
     """Separate longitudinal / transverse rates on data from the ideal ladder: the factor is 1."""
     table = simulated_tracks(0.3, 0.1, frames=4000, save_every=20, seed=8)
-    fit = fit_direct(table, width=W, length=L, separate_stiffness=True)
+    fit = fit_direct(table, separate_stiffness=True)
     factor = fit.physical["kappa_perp_factor"]
     assert abs(factor.value - 1.0) <= max(4 * factor.se, 2e-3)
     assert abs(fit.Pi.value - 0.3) <= 4 * fit.Pi.se
@@ -177,12 +177,12 @@ def test_softer_transverse_springs_are_seen_by_the_separate_factor():
     (1 - 1/1.6) / (1 - 1/1.28) = 1.71 while the longitudinal kappa stays 1 (the real-ladder case of
     a transverse stiffness that is not the ideal network's)."""
     from hexbug_tracking.lattice import Ladder
-    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+    from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
 
     net = Ladder(1, 12, 1.6, spacing=10.0)          # W = 1: every transverse mode is an in-phase mode
     traj = simulate_ladder(net, pi=0.15, noise=0.05, dt=0.01, n_steps=20 * 3999, save_every=20, seed=4)
     table = trajectory_to_tracks(traj, net)
-    fit = fit_direct(table, width=1, length=12, prestretch=1.28, separate_stiffness=True)
+    fit = fit_direct(table, network=Ladder(1, 12, 1.28), separate_stiffness=True)
     expected = (1 - 1 / 1.6) / (1 - 1 / 1.28)
     factor = fit.physical["kappa_perp_factor"]
     assert factor.value == pytest.approx(expected, rel=0.02)
@@ -191,9 +191,9 @@ def test_softer_transverse_springs_are_seen_by_the_separate_factor():
 
 def test_numpy_engine_gives_the_same_fit():
     table = simulated_tracks(0.3, 0.1, frames=600, save_every=20, seed=12)
-    a = fit_direct(table, width=W, length=L, engine="numba")
-    b = fit_direct(table, width=W, length=L, engine="numpy")
+    a = fit_direct(table, engine="numba")
+    b = fit_direct(table, engine="numpy")
     assert b.Pi.value == pytest.approx(a.Pi.value, rel=1e-9)
     assert b.D.value == pytest.approx(a.D.value, rel=1e-9)
     with pytest.raises(Exception, match="engine"):
-        fit_direct(table, width=W, length=L, engine="gpu")
+        fit_direct(table, engine="gpu")

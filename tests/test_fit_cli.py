@@ -4,11 +4,10 @@ import json
 from pathlib import Path
 
 import pytest
-
-from hexbug_tracking.tracks import write_tracks
-from modelfit.cli import main
-
 from _fitdata import simulated_tracks
+
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata, write_tracks
+from modelfit.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +47,7 @@ def test_compare_writes_figures(tmp_path, capsys):
 @pytest.mark.parametrize("argv, message", [
     (["fit", "missing.parquet", "-o", "x.json"], "no such tracks file"),
     (["fit", "{csv}", "--width", "2", "--length", "12", "-o", "x.json", "--budget", "2"], "--budget"),
-    (["fit", "{csv}", "--width", "3", "--length", "12", "-o", "x.json"], "never seen"),
+    (["fit", "{csv}", "--width", "3", "--length", "12", "-o", "x.json"], "hold 24 of the 36 nodes"),
 ])
 def test_fit_errors_exit_2_with_one_line(argv, message, plain_csv, tmp_path, capsys):
     argv = [a.replace("{csv}", str(plain_csv)) for a in argv]
@@ -64,13 +63,7 @@ def test_fit_errors_exit_2_with_one_line(argv, message, plain_csv, tmp_path, cap
 def test_video_to_fit_end_to_end(tmp_path):
     """Generated scene (the bundled sample scene: Pi = 0.0530, D = 0.01, 300 frames) -> hexbug track ->
     hexbug fit: Pi and D within 10 % of the scene's truth."""
-    import importlib.util
-
-    root = Path(__file__).resolve().parents[1]
-    scene = root / "sample_data" / "sample_scene.toml"
-    if (importlib.util.find_spec("modelfit.commands.scene") is None
-            or importlib.util.find_spec("hexbug_tracking.commands.track") is None or not scene.exists()):
-        pytest.skip("hexbug scene / hexbug track or the sample scene are not available")
+    scene = Path(__file__).resolve().parents[1] / "sample_data" / "sample_scene.toml"
     assert main(["scene", str(scene), "-o", str(tmp_path / "scene")]) == 0
     video = next(p for p in (tmp_path / "scene").iterdir() if p.name.startswith("video"))
     assert main(["track", str(video), "--width", "2", "--length", "12", "-o", str(tmp_path / "tracks.parquet"),
@@ -78,15 +71,6 @@ def test_video_to_fit_end_to_end(tmp_path):
     out = tmp_path / "FIT.json"
     assert main(["fit", str(tmp_path / "tracks.parquet"), "-o", str(out), "--budget", "8"]) == 0
     doc = json.loads(out.read_text())
-    truth = json.loads(json.dumps(__import__("hexbug_tracking.tracks", fromlist=["read_tracks"]).read_tracks(
-        tmp_path / "scene" / "truth.parquet").attrs["parameters"]["dynamics"]))
+    truth = tracks_metadata(read_tracks(tmp_path / "scene" / "truth.parquet")).parameters["dynamics"]
     assert doc["Pi"] == pytest.approx(truth["Pi"], rel=0.10)
     assert doc["D"] == pytest.approx(truth["D"], rel=0.10)
-
-
-@pytest.mark.parametrize("command", ["fit", "compare"])
-def test_help(command, capsys):
-    with pytest.raises(SystemExit) as exc:
-        main([command, "--help"])
-    assert exc.value.code == 0
-    assert "Pi" in capsys.readouterr().out

@@ -3,10 +3,9 @@
 import json
 
 import pytest
+from _fitdata import L, W, simulated_tracks
 
-from modelfit.fit import fit_document, fit_tracks
-
-from _fitdata import W, L, simulated_tracks
+from modelfit.fit.pipeline import fit_document, fit_tracks
 
 
 @pytest.fixture(scope="module")
@@ -15,7 +14,7 @@ def model_data():
 
 
 def test_bootstrap_intervals_cover_and_the_model_describes_its_own_data(model_data):
-    result = fit_tracks(model_data, width=W, length=L, budget=6, seed=1)
+    result = fit_tracks(model_data, budget=6, seed=1)
     ind = result.indirect
     assert ind.n_simulations == 6
     assert ind.Pi.interval[0] <= 0.3 <= ind.Pi.interval[1]
@@ -39,7 +38,7 @@ def test_dead_hexbugs_are_not_described_by_the_model(model_data):
     th = table["theta"].to_numpy().reshape(-1, W * L).copy()
     th[:, :6] = th[0, :6]
     table["theta"] = th.ravel()
-    result = fit_tracks(table, width=W, length=L, budget=6, seed=1)
+    result = fit_tracks(table, budget=6, seed=1)
     gof = result.indirect.goodness_of_fit
     assert gof["model_describes_data"] is False
     assert gof["p_value"] < 0.01
@@ -53,7 +52,7 @@ def test_bootstrap_interval_coverage_over_seeds():
     tables = simulated_tracks(0.3, 0.1, frames=3000, save_every=20, seed=515, replicas=20)
     hits_pi = hits_d = 0
     for i, t in enumerate(tables):
-        r = fit_tracks(t, width=W, length=L, budget=8, seed=i)
+        r = fit_tracks(t, budget=8, seed=i)
         hits_pi += r.Pi.interval[0] <= 0.3 <= r.Pi.interval[1]
         hits_d += r.D.interval[0] <= 0.1 <= r.D.interval[1]
     print(f"bootstrap coverage over 20 seeds: Pi {hits_pi}/20, D {hits_d}/20")

@@ -6,17 +6,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from hexbug_tracking.analysis import analyze_tracks
 from hexbug_tracking.errors import LatticeError, ParameterError, TracksFileError
+from hexbug_tracking.geometry import displacements, lattice_frame, polarity_components
+from hexbug_tracking.io.tracks import validate_tracks
 from hexbug_tracking.lattice import Ladder, normal_modes
-from hexbug_tracking.observables import (
-    analyze_tracks,
-    displacements,
-    fill_short_gaps,
-    lattice_frame,
-    mode_projections,
-    polarity_components,
-    polarizations,
-)
+from hexbug_tracking.observables import fill_short_gaps, mode_projections, polarizations
 from hexbug_tracking.spectrum import count_reversals, find_peak, integrated_autocorrelation_time, welch_psd
 
 
@@ -307,16 +302,16 @@ def test_analyze_tracks_uses_exact_reference_from_metadata():
     np.testing.assert_array_equal(a.frame.reference, ref)
     assert a.frame.rotation_deg == pytest.approx(6.0, abs=1e-10)
     table.attrs["reference_positions"] = ref[:5].tolist()
-    with pytest.raises(LatticeError, match="reference positions have shape"):
+    with pytest.raises(TracksFileError, match=r"reference_positions have shape \(5, 2\), expected \(24, 2\)"):
         analyze_tracks(table)
 
 
 def test_analyze_tracks_lattice_mismatch():
     table = _synthetic("frozen", t_=50)
     with pytest.raises(LatticeError, match="hold 24 of the 36 nodes"):
-        analyze_tracks(table, width=3, length=12)
+        validate_tracks(table, width=3, length=12)
     with pytest.raises(TracksFileError, match="outside the 2 x 10 lattice"):
-        analyze_tracks(table, width=2, length=10)
+        validate_tracks(table, width=2, length=10)
 
 
 def test_analyze_single_chain():
@@ -340,7 +335,7 @@ def test_mode_projections_without_any_complete_frame_are_rescaled():
 
 @pytest.mark.parametrize("attrs, unit", [({}, "s"), ({"units": "model"}, "model time unit"),
                                          ({"units": "px", "source": "simulation"}, "model time unit"),
-                                         ({"time_unit": "ms"}, "ms")],
+                                         ({"time_unit": "model"}, "model time unit")],
                          ids=["video", "simulation_model_units", "simulation_in_pixels", "explicit"])
 def test_frequency_unit_follows_the_table(attrs, unit):
     table = _synthetic("frozen", t_=60)

@@ -1,4 +1,4 @@
-"""Particle on a rail (modelfit.rail) against its reference engine and the weak-noise theory.
+"""Particle on a rail (modelfit.model.rail) against its reference engine and the weak-noise theory.
 
 Sampling errors are measured from independent replicas (own SeedSequence stream each): the
 error of a histogram bin or of a rate is the standard error over replicas, which accounts for the
@@ -11,8 +11,8 @@ import pytest
 from scipy.signal import welch
 
 from hexbug_tracking.errors import ParameterError, UnstableTimeStepError
-from modelfit import theory as T
-from modelfit.rail import simulate_rail
+from modelfit.model import theory as T
+from modelfit.model.rail import simulate_rail
 
 
 # ----------------------------------------------------------------------------- engines, seeds
@@ -40,7 +40,7 @@ def test_same_seed_same_path_and_replica_streams():
 
 
 def test_blocks_of_random_numbers_do_not_change_the_path(monkeypatch):
-    import modelfit.rail as rail
+    import modelfit.model.rail as rail
 
     a = simulate_rail(2.0, 0.1, steps=5000, seed=5, replicas=2)
     monkeypatch.setattr(rail, "_BLOCK", 777)

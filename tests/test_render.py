@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hexbug_tracking.errors import ParameterError
-from modelfit.render import Style, draw_shapes, frame_shapes, render_frame
+from modelfit.scenes.render import Style, draw_shapes, frame_shapes, render_frame
 
 ENGINES = ["numba", "numpy"]
 STYLE = Style(ring_inner_px=10.0, ring_wall_px=2.0, body_length_px=17.0, body_width_px=5.0, body_offset_px=1.5,

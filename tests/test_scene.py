@@ -1,6 +1,5 @@
 """Scene files (validation, defaults, camera mapping) and synthetic recordings with exact ground truth."""
 
-import argparse
 import copy
 import math
 
@@ -8,13 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import modelfit.scenes.effects as effects_mod
 from hexbug_tracking.errors import SceneError
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
 from hexbug_tracking.lattice import Ladder, normal_modes
-from hexbug_tracking.tracks import read_tracks
-import modelfit.effects as effects_mod
-from modelfit.effects import EFFECTS
-from modelfit.recording import render_tracks, scene_video, simulate_scene
-from modelfit.scene import camera_mapping, load_scene, make_scene, parse_scene, resolve, write_resolved
+from modelfit.scenes.effects import EFFECTS
+from modelfit.scenes.recording import make_scene, render_tracks, scene_video, simulate_scene
+from modelfit.scenes.scene import camera_mapping, load_scene, parse_scene, resolve, write_resolved
 
 # A small, fast scene: 2 x 3 ladder in a 240 x 120 frame, 6 frames of 2 model time units each.
 SMALL = {
@@ -149,8 +148,10 @@ def test_truth_is_the_simulated_trajectory_through_the_camera(tmp_path):
     m = camera_mapping(scene)
     n_frames = 6
     assert truth["frame"].nunique() == n_frames and len(truth) == 6 * n_frames
-    assert truth.attrs["fps"] == 30.0 and truth.attrs["px_per_la"] == 4.0
-    assert np.allclose(truth.attrs["reference_positions"], m.reference_px)
+    meta = tracks_metadata(truth)
+    assert meta.fps == 30.0 and meta.camera.px_per_la == 4.0 and meta.camera.exposure == 0.0
+    assert meta.producer == "hexbug scene" and meta.structure.prestretch == scene.structure["prestretch"]
+    assert np.allclose(meta.reference_positions, m.reference_px)
     xy = truth[["x", "y"]].to_numpy().reshape(n_frames, 6, 2)
     assert np.allclose(xy, m.positions(data["u"]), atol=1e-9)
     assert np.allclose(truth["theta"].to_numpy().reshape(n_frames, 6), m.angles(data["theta"]))
@@ -357,23 +358,20 @@ def test_render_tracks_reproduces_the_scene_frames(tmp_path):
 
 
 def test_scene_command(tmp_path, capsys):
-    from modelfit.commands import scene as cmd
+    from modelfit.cli import main
 
     path = tmp_path / "s.toml"
     path.write_text('[structure]\nwidth = 2\nlength = 3\n[dynamics]\nPi = 0.3\nduration = 10.0\nburn_in = 0.0\n'
                     '[camera]\nresolution = [240, 120]\npx_per_cm = 4.0\nlattice_spacing_cm = 12.0\n'
                     'model_time_per_second = 60.0\ncontainer = "avi"\ncodec = "FFV1"\n')
-    parser = argparse.ArgumentParser()
-    cmd.register(parser.add_subparsers())
-    args = parser.parse_args(["scene", str(path), "-o", str(tmp_path / "out"), "--frames", "2",
-                              "--preview", str(tmp_path / "p.png")])
-    args.func(args)
+    args = ["scene", str(path), "-o", str(tmp_path / "out"), "--frames", "2", "--preview", str(tmp_path / "p.png")]
+    assert main(args) == 0
     assert "truth.parquet" in capsys.readouterr().out
     assert (tmp_path / "out" / "video.avi").exists() and (tmp_path / "p.png").exists()
     assert read_tracks(tmp_path / "out" / "truth.parquet")["frame"].nunique() == 2
-    with pytest.raises(SceneError, match="--frames"):
-        args.frames = 0
-        args.func(args)
+    assert main(args[:-4] + ["--frames", "0"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--frames" in err
 
 
 # ----------------------------------------------------------------------------- committed scenes and sample
@@ -401,7 +399,7 @@ def test_sample_recording_matches_its_scene_file():
     """The committed truth is what ``hexbug scene sample_data/sample_scene.toml`` makes (first frames)."""
     folder = ROOT / "sample_data" / "sample_scene"
     truth = read_tracks(folder / "truth.parquet")
-    assert truth["frame"].nunique() == 901 and truth.attrs["fps"] == 30.0
+    assert truth["frame"].nunique() == 901 and tracks_metadata(truth).fps == 30.0
     assert resolve(load_scene(folder / "scene_resolved.toml")) == resolve(load_scene(SCENE_FILES[-1]))
     video, motion = scene_video(load_scene(SCENE_FILES[-1]), frames=3)
     again = video.truth()
@@ -469,7 +467,7 @@ def test_truth_matches_ring_centres_measured_in_the_written_frames():
 
 
 def test_render_tracks_puts_a_model_units_table_through_the_camera():
-    from modelfit.simulate import simulate_ladder, trajectory_to_tracks
+    from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
 
     scene = small()
     net = Ladder(2, 3, 1.28, spacing=10.0)
@@ -479,7 +477,7 @@ def test_render_tracks_puts_a_model_units_table_through_the_camera():
     m = camera_mapping(scene)
     assert np.allclose(video.positions, m.positions(traj.u))
     assert np.allclose(video.theta, m.angles(traj.theta))
-    table.attrs.pop("reference_positions")
+    table.attrs["metadata"] = tracks_metadata(table).replace(reference_positions=None)
     with pytest.raises(SceneError, match="reference_positions"):
         render_tracks(table, scene)
 
@@ -526,7 +524,7 @@ def _decode(path):
 
 
 def test_h264_crf_mapping():
-    from modelfit.h264 import h264_crf
+    from modelfit.scenes.h264 import h264_crf
 
     assert [h264_crf(q) for q in (100, 95, 81, 50, 40, 15, 1)] == [0, 18, 23, 34, 37, 46, 51]
     crfs = [h264_crf(q) for q in range(1, 101)]
@@ -595,7 +593,7 @@ def test_opencv_codecs_still_write_every_frame(tmp_path, container, codec):
 
 def test_ffmpeg_failure_is_one_line_with_what_it_said(tmp_path):
     from hexbug_tracking.errors import VideoError
-    from modelfit.h264 import write_h264
+    from modelfit.scenes.h264 import write_h264
 
     frames = [np.zeros((16, 32, 3), np.uint8)] * 3
     with pytest.raises(VideoError) as info:

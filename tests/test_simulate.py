@@ -7,10 +7,16 @@ import numpy as np
 import pytest
 
 from hexbug_tracking.errors import ParameterError
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata, write_tracks
 from hexbug_tracking.lattice import Ladder, dynamical_matrix
-from hexbug_tracking.tracks import read_tracks, write_tracks
-from modelfit.simulate import (DEFAULT_SPACING_LA, Trajectory, force_balance, simulate_ladder, stability_bound,
-                               trajectory_to_tracks)
+from modelfit.model.simulate import (
+    DEFAULT_SPACING_LA,
+    Trajectory,
+    force_balance,
+    simulate_ladder,
+    stability_bound,
+    trajectory_to_tracks,
+)
 
 W1 = 0.012712954876101912  # omega_1^2 of the W=2, L=12, alpha=1.28 ladder (closed form, lattice.py)
 PI = 4.17 * W1
@@ -215,16 +221,19 @@ def test_trajectory_to_tracks_round_trip(ladder, tmp_path):
     assert np.allclose(frame5[["x", "y"]].to_numpy(), ladder.positions + traj.u[5])
     assert np.allclose(frame5["theta"].to_numpy(), traj.theta[5])
     assert frame5["time"].iloc[0] == pytest.approx(5 * 20 * 0.01)
-    assert table.attrs["units"] == "model" and table.attrs["source"] == "simulation"
-    assert table.attrs["fps"] == pytest.approx(1 / (20 * 0.01))
-    assert np.array_equal(np.array(table.attrs["reference_positions"]), ladder.positions)
-    back = read_tracks(write_tracks(table, tmp_path / "sim.parquet"))
-    assert back.attrs["width"] == 2 and back.attrs["length"] == 12
-    assert np.allclose(back[["x", "y", "theta"]].to_numpy(), table[["x", "y", "theta"]].to_numpy())
-    assert back.attrs["reference_positions"] == table.attrs["reference_positions"]
-    assert back.attrs["parameters"]["pi"] == pytest.approx(PI)
+    meta = tracks_metadata(table)
+    assert (meta.units, meta.time_unit, meta.source, meta.producer) == ("model", "model", "simulation",
+                                                                         "hexbug simulate")
+    assert meta.fps == pytest.approx(1 / (20 * 0.01)) and meta.camera.exposure == 0.0
+    assert np.array_equal(meta.reference_positions, ladder.positions)
+    back = tracks_metadata(read_tracks(write_tracks(table, tmp_path / "sim.parquet")))
+    assert (back.structure.width, back.structure.length, back.structure.prestretch) == (2, 12, ladder.prestretch)
+    assert np.allclose(read_tracks(tmp_path / "sim.parquet")[["x", "y", "theta"]].to_numpy(),
+                       table[["x", "y", "theta"]].to_numpy())
+    assert np.array_equal(back.reference_positions, meta.reference_positions)
+    assert back.parameters["pi"] == pytest.approx(PI)
     px = trajectory_to_tracks(traj, ladder, px_per_la=3.0)
-    assert px.attrs["units"] == "px" and np.allclose(px["x"], 3.0 * table["x"])
+    assert tracks_metadata(px).units == "px" and np.allclose(px["x"], 3.0 * table["x"])
     many = simulate_ladder(ladder, pi=PI, noise=1e-3, n_steps=100, save_every=20, seed=1, replicas=2)
     with pytest.raises(ParameterError, match="run="):
         trajectory_to_tracks(many, ladder)
@@ -239,8 +248,8 @@ def test_cli_simulate_writes_tracks(tmp_path, capsys):
                    "--steps", "2000", "--save-every", "10", "--seed", "3", "-o", str(out)])
     assert status == 0
     table = read_tracks(out)
-    assert table.attrs["units"] == "model" and len(table) == 201 * 24
-    assert len(table.attrs["reference_positions"]) == 24
+    assert tracks_metadata(table).units == "model" and len(table) == 201 * 24
+    assert len(tracks_metadata(table).reference_positions) == 24
     direct = simulate_ladder(Ladder(2, 12, spacing=DEFAULT_SPACING_LA), pi=0.053, noise=1e-3, n_steps=2000,
                              save_every=10, seed=3)
     assert np.allclose(table["theta"].to_numpy(), direct.theta.ravel())
@@ -248,7 +257,7 @@ def test_cli_simulate_writes_tracks(tmp_path, capsys):
     status = main(["simulate", "--pi", "0.053", "--noise", "1e-3", "--steps", "100", "--save-every", "10",
                    "--seed", "3", "--replicas", "2", "--integrator", "heun", "-o", str(tmp_path / "r.csv")])
     assert status == 0
-    assert read_tracks(tmp_path / "r_r000.csv").attrs["parameters"]["integrator"] == "heun"
+    assert tracks_metadata(read_tracks(tmp_path / "r_r000.csv")).parameters["integrator"] == "heun"
     assert (tmp_path / "r_r001.csv").exists()
     # an unstable time step is a one-line error, exit status 2, and no file
     status = main(["simulate", "--pi", "0.053", "--noise", "0", "--steps", "10", "--dt", "1.0",

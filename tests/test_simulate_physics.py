@@ -12,7 +12,8 @@ from scipy.signal import welch
 
 from hexbug_tracking.errors import ParameterError, UnstableTimeStepError
 from hexbug_tracking.lattice import FloppyModeWarning, Ladder, dynamical_matrix, normal_modes
-from modelfit.simulate import force_balance, polarizations, simulate_ladder, stability_bound
+from hexbug_tracking.observables import polarizations
+from modelfit.model.simulate import force_balance, simulate_ladder, stability_bound
 
 N = 24
 W1 = 0.012712954876101912  # omega_1^2, W=2, L=12, alpha=1.28

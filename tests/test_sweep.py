@@ -11,8 +11,11 @@ import pytest
 
 from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.lattice import Ladder, ladder_mode_closed_form, normal_modes
-from modelfit import sweep as sw
 from modelfit.cli import main as hexbug
+from modelfit.sweeps import sweep as sw
+from modelfit.sweeps.batch import open_client, read_results
+from modelfit.sweeps.registry import ModelSpec, register_model
+from modelfit.sweeps.videos import track_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "sweeps" / "smoke.toml"
@@ -23,7 +26,7 @@ COST_COLUMNS = ["wall_s", "cpu_s", "host"]
 @pytest.fixture(scope="module")
 def client():
     """One 2-worker local cluster for the whole module (a cluster start costs seconds)."""
-    c = sw.open_client(workers=2)
+    c = open_client(workers=2)
     yield c
     cluster = c.cluster
     c.close()
@@ -86,7 +89,7 @@ def _resolve_plain(point):
 
 for _name, _func in [("test_counting", counting_task), ("test_interrupting", interrupting_task),
                      ("test_failing", failing_task), ("test_always_failing", always_failing_task)]:
-    sw.register_model(sw.ModelSpec(_name, _func, resolve=_resolve_plain))
+    register_model(ModelSpec(_name, _func, resolve=_resolve_plain))
 
 
 def _toy(model="test_counting", pis=(1.0, 2.0, 3.0, 4.0), replicas=1, retries=1, seed=5):
@@ -107,7 +110,7 @@ def test_smoke_local_cluster_equals_serial(client, tmp_path):
     for name in serial.curves:
         pd.testing.assert_frame_equal(serial.curves[name], dist.curves[name], check_exact=True)
     # the merged files hold the same as the returned tables
-    table, curves = sw.read_results(tmp_path / "dask")
+    table, curves = read_results(tmp_path / "dask")
     pd.testing.assert_frame_equal(_observables(table), _observables(dist.table), check_exact=True)
     # replicas differ (their own seeds), grid points are in file order
     assert table["seed"].nunique() == len(table)
@@ -118,7 +121,7 @@ def test_smoke_cli_one_worker_equals_serial(tmp_path, capsys):
     serial = sw.run_sweep(SMOKE, tmp_path / "serial", serial=True)
     assert hexbug(["sweep", str(SMOKE), "-o", str(tmp_path / "one"), "--workers", "1", "--no-progress"]) == 0
     assert "6 tasks: 0 already finished, 6 run now, 0 failed" in capsys.readouterr().out
-    table, curves = sw.read_results(tmp_path / "one")
+    table, curves = read_results(tmp_path / "one")
     pd.testing.assert_frame_equal(_observables(serial.table), _observables(table), check_exact=True)
     pd.testing.assert_frame_equal(serial.curves["spectrum"], curves["spectrum"], check_exact=True)
 
@@ -373,8 +376,8 @@ def test_bundled_sweep_files_are_valid():
 def test_track_batch_equals_direct_tracking_and_reports_a_bad_video(tmp_path, capsys):
     from _scenes import ladder_video, write_folder
 
+    from hexbug_tracking.io.tracks import read_tracks
     from hexbug_tracking.track import track_video
-    from hexbug_tracking.tracks import read_tracks
 
     videos = []
     for seed in (1, 2):
@@ -385,7 +388,7 @@ def test_track_batch_equals_direct_tracking_and_reports_a_bad_video(tmp_path, ca
             "-o", str(tmp_path / "out"), "--serial", "--no-progress"]
     assert hexbug(args) == 1  # one video failed
     assert "3 videos: 0 already tracked, 2 tracked now, 1 failed" in capsys.readouterr().out
-    table, _ = sw.read_results(tmp_path / "out")
+    table, _ = read_results(tmp_path / "out")
     assert list(table["status"]) == ["ok", "ok", "failed"]
     assert table["error"].iloc[2].startswith("VideoError") and table["frames"].iloc[0] == 3
     for video in videos:
@@ -401,13 +404,13 @@ def test_track_batch_equals_direct_tracking_and_reports_a_bad_video(tmp_path, ca
 
 def test_track_batch_rejects_two_videos_with_one_name(tmp_path):
     with pytest.raises(ParameterError, match=r"two videos share the name 'clip'"):
-        sw.track_batch([tmp_path / "a" / "clip.mp4", tmp_path / "b" / "clip.mp4"], tmp_path / "out", width=2,
+        track_batch([tmp_path / "a" / "clip.mp4", tmp_path / "b" / "clip.mp4"], tmp_path / "out", width=2,
                        length=4, serial=True)
 
 
 # ----------------------------------------------------------------------------- report helpers
 def test_report_helpers_against_exact_answers():
-    from modelfit.report import crossing_point, power_law_fit, scale_sweep
+    from modelfit.sweeps.report import crossing_point, power_law_fit, scale_sweep
 
     x = np.linspace(0.0, 4.0, 9)
     assert crossing_point(x, x ** 2, 5.0) == pytest.approx(2.0 + (5.0 - 4.0) / (6.25 - 4.0) * 0.5, rel=1e-12)
@@ -427,7 +430,7 @@ def test_report_helpers_against_exact_answers():
 
 def test_report_on_shrunken_rail_and_coarse_grained_sweeps(tmp_path):
     """The report machinery end to end on cheap models (the ladder figures are not run in tests)."""
-    from modelfit.report import write_report
+    from modelfit.sweeps.report import write_report
 
     for name, duration in (("fig4_5_rail", 50.0), ("fig4_5_rail_noise", 50.0), ("fig6_cg", 50.0)):
         data = tomllib.loads((ROOT / "sweeps" / f"{name}.toml").read_text())

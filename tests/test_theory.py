@@ -1,4 +1,4 @@
-"""Analytic predictions (modelfit.theory) against closed forms and against the simulators.
+"""Analytic predictions (modelfit.model.theory) against closed forms and against the simulators.
 
 Tolerances: the coarse-grained mode is deterministic, so its limit-cycle measurements are limited
 by the next order of the normal form (measured relative error ~0.6 (Pi - Pi_c)/omega_1^2, see
@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 
 from hexbug_tracking.errors import ParameterError
-from modelfit import theory as T
-from modelfit.rail import coarse_mode_limit_cycle, integrate_coarse_mode, simulate_rail
-
+from modelfit.model import theory as T
+from modelfit.model.rail import coarse_mode_limit_cycle, integrate_coarse_mode, simulate_rail
 
 # ----------------------------------------------------------------------------- bad input
 BAD = [

@@ -8,11 +8,11 @@ camera-like H.264 rotated by 5 degrees, hard cases) and assert the issue's numbe
 import numpy as np
 import pandas as pd
 import pytest
-
 from _scenes import ladder_video, write_folder, write_h264, write_video
+
+from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
+from hexbug_tracking.io.video import ArraySource, TruncatedVideoError
 from hexbug_tracking.track import PREFETCH_BYTES, _prefetch_depth, track_video
-from hexbug_tracking.tracks import read_tracks
-from hexbug_tracking.video import ArraySource, TruncatedVideoError
 from modelfit.cli import main as hexbug
 
 SMALL = dict(width=2, length=4, resolution=(640, 360))
@@ -46,11 +46,12 @@ def test_clean_small_video_in_memory():
     s = _scores(table, pos, theta)
     assert s["rmse"] < 0.02 and s["theta_rmse_deg"] < 0.5
     assert s["flips"] == 0 and s["swaps"] == 0 and s["missed"] == 0
-    a = table.attrs
-    assert a["fps"] == 25.0 and a["width"] == 2 and a["length"] == 4 and a["units"] == "px"
-    assert a["summary"]["frames"] == 10 and a["summary"]["found_per_frame_min"] == 8 and a["summary"]["gaps"] == 0
+    a = tracks_metadata(table)
+    assert a.fps == 25.0 and (a.structure.width, a.structure.length) == (2, 4) and a.units == "px"
+    assert a.producer == "hexbug track" and a.parameters["ring_model"]["r_out"] > 0
+    assert a.summary["frames"] == 10 and a.summary["found_per_frame_min"] == 8 and a.summary["gaps"] == 0
     np.testing.assert_allclose(table["time"].to_numpy()[::8], np.arange(10) / 25.0)
-    np.testing.assert_allclose(np.array(a["first_frame_positions"]), pos[0], atol=0.05)
+    np.testing.assert_allclose(np.array(a.summary["first_frame_positions"]), pos[0], atol=0.05)
     assert list(table.columns[:8]) == ["frame", "time", "node", "row", "col", "x", "y", "theta"]
 
 
@@ -68,7 +69,7 @@ def test_camera_like_rotated_mp4(tmp_path):
     table = track_video(path, width=2, length=4, progress=False)
     s = _scores(table, pos, theta)
     assert s["rmse"] < 0.05 and s["theta_rmse_deg"] < 1.0 and s["flips"] == 0 and s["swaps"] == 0
-    assert table.attrs["lattice_angle_deg"] == pytest.approx(5.0, abs=1.0)
+    assert tracks_metadata(table).summary["lattice_angle_deg"] == pytest.approx(5.0, abs=1.0)
 
 
 def test_occluded_node_nan_then_reacquired():
@@ -80,7 +81,8 @@ def test_occluded_node_nan_then_reacquired():
     x, y, th = _arrays(table, 22, 8)
     assert np.isnan(x[4:16, 5]).all() and np.isfinite(x[16:, 5]).all()
     assert s["rmse"] < 0.05
-    assert table.attrs["summary"]["gaps"] == 1 and table.attrs["summary"]["longest_gap"] == 12
+    summary = tracks_metadata(table).summary
+    assert summary["gaps"] == 1 and summary["longest_gap"] == 12
 
 
 def test_missing_marker_continuity():
@@ -168,7 +170,7 @@ def test_cli_writes_tracks_and_annotation(tmp_path, capsys, small_video):
     assert "tracked 6 frames x 8 nodes" in stdout
     table = read_tracks(out)
     assert _scores(table, pos, theta)["rmse"] < 0.02
-    assert table.attrs["width"] == 2 and table.attrs["source"] == str(path)
+    assert tracks_metadata(table).structure.width == 2 and tracks_metadata(table).source == str(path)
     assert len(list((tmp_path / "ann").glob("frame_*.png"))) == 6
     code, _, err = _run(capsys, path, "--width", 2, "--length", 4, "-o", tmp_path / "t.parquet", "--annotate",
                         tmp_path / "ann.mp4", "--quiet")
@@ -303,7 +305,7 @@ def test_hard_1280x720(case):
 
 
 def test_cli_resume_after_interruption(tmp_path, capsys):
-    from hexbug_tracking.video import VideoFile
+    from hexbug_tracking.io.video import VideoFile
 
     frames, pos, theta, vis = ladder_video(n_frames=12, seed=19, **SMALL)
     path = write_video(frames, tmp_path / "v.mkv", codec="FFV1")

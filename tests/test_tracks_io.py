@@ -6,8 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hexbug_tracking.errors import TracksFileError
-from hexbug_tracking.tracks import read_tracks, sidecar_path, write_tracks
+from hexbug_tracking.errors import LatticeError, TracksFileError
+from hexbug_tracking.io.metadata import Camera, Metadata, Structure
+from hexbug_tracking.io.tracks import read_tracks, sidecar_path, tracks_metadata, write_tracks
+from hexbug_tracking.lattice import DEFAULT_PRESTRETCH
 
 
 def make_table(width=2, length=3, frames=5, fps=25.0, seed=0):
@@ -28,24 +30,51 @@ def make_table(width=2, length=3, frames=5, fps=25.0, seed=0):
 def test_round_trip_keeps_values_and_metadata(tmp_path, suffix):
     table = make_table()
     path = tmp_path / f"tracks{suffix}"
-    meta = {"fps": 25.0, "width": 2, "length": 3, "units": "px", "parameters": {"pi": 0.05},
-            "reference_positions": np.zeros((6, 2))}
+    meta = Metadata(Structure(2, 3, 1.5), fps=25.0, units="px", camera=Camera(exposure=0.5, px_per_la=4.0),
+                    parameters={"pi": 0.05}, reference_positions=np.zeros((6, 2)), producer="test")
     write_tracks(table, path, meta)
     back = read_tracks(path)
     pd.testing.assert_frame_equal(back[table.columns.tolist()], table, check_exact=False, rtol=1e-9)
-    assert back.attrs["fps"] == 25.0 and back.attrs["parameters"] == {"pi": 0.05}
-    assert back.attrs["reference_positions"] == [[0.0, 0.0]] * 6
+    m = tracks_metadata(back)
+    assert m.fps == 25.0 and m.parameters == {"pi": 0.05} and m.producer == "test"
+    assert (m.structure.width, m.structure.length, m.structure.prestretch) == (2, 3, 1.5)
+    assert (m.camera.exposure, m.camera.px_per_la) == (0.5, 4.0)
+    assert m.reference_positions.tolist() == [[0.0, 0.0]] * 6
     assert np.isnan(back.loc[7, "theta"])
+
+
+@pytest.mark.parametrize("suffix", [".parquet", ".csv"])
+def test_files_written_before_the_schema_are_still_read(tmp_path, suffix):
+    # the flat dictionary of the first round: prestretch among the parameters (simulator) or in the
+    # scene's resolved tables (scene truth), px_per_la at the top
+    path = tmp_path / f"old{suffix}"
+    table = make_table()
+    legacy = {"fps": 25.0, "width": 2, "length": 3, "units": "px", "source": "hexbug scene s.toml",
+              "px_per_la": 4.0, "parameters": {"structure": {"prestretch": 1.5}}}
+    if suffix == ".csv":
+        table.to_csv(path, index=False)
+        sidecar_path(path).write_text(json.dumps(legacy))
+    else:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        arrow = pa.Table.from_pandas(table, preserve_index=False)
+        pq.write_table(arrow.replace_schema_metadata({b"hexbug": json.dumps(legacy)}), path)
+    m = tracks_metadata(read_tracks(path))
+    assert m.schema_version == 0 and m.structure.prestretch == 1.5 and m.camera.px_per_la == 4.0
+    assert (m.units, m.time_unit, m.fps) == ("px", "s", 25.0)
 
 
 def test_plain_csv_without_sidecar_infers_fps_and_shape(tmp_path):
     path = tmp_path / "plain.csv"
     make_table(fps=30.0).to_csv(path, index=False)
-    back = read_tracks(path)
-    assert back.attrs["fps"] == pytest.approx(30.0)
-    assert (back.attrs["width"], back.attrs["length"]) == (2, 3)
-    back = read_tracks(path, width=4, length=3)  # the command line can always say W and L
-    assert back.attrs["width"] == 4
+    m = tracks_metadata(read_tracks(path))
+    assert m.fps == pytest.approx(30.0) and m.producer == "table"
+    assert (m.structure.width, m.structure.length, m.structure.prestretch) == (2, 3, DEFAULT_PRESTRETCH)
+    with pytest.raises(LatticeError, match="hold 6 of the 12 nodes"):
+        read_tracks(path, width=4, length=3)  # the command line can always say W and L
+    m = tracks_metadata(read_tracks(path, width=2, length=3, prestretch=1.4))
+    assert m.structure.prestretch == 1.4
 
 
 def bad(table, **changes):

@@ -3,10 +3,10 @@
 import cv2
 import numpy as np
 import pytest
-
 from _scenes import ladder_video, write_folder, write_video
+
 from hexbug_tracking.errors import VideoError
-from hexbug_tracking.video import ArraySource, ImageFolder, TruncatedVideoError, VideoFile, open_source
+from hexbug_tracking.io.video import ArraySource, ImageFolder, TruncatedVideoError, VideoFile, open_source
 
 
 @pytest.fixture(scope="module")

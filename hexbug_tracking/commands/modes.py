@@ -4,24 +4,26 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..lattice import Ladder, normal_modes
-from ..tracks import atomic_write
+NAME = "modes"
+HELP = "normal modes of a ladder (table, CSV, figure)"
+DESCRIPTION = ("Print the normal modes of a W x L ladder (ascending omega^2 in units of k, kind, harmonic number) "
+               "and optionally write modes.csv and modes.png with the lowest mode shapes.")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser("modes", help="normal modes of a ladder (table, CSV, figure)",
-                              description="Print the normal modes of a W x L ladder (ascending omega^2 in units "
-                                          "of k, kind, harmonic number) and optionally write modes.csv and "
-                                          "modes.png with the lowest mode shapes.")
+def add_arguments(p) -> None:
+    from ..lattice import DEFAULT_PRESTRETCH
+
     p.add_argument("--width", type=int, required=True, help="number of rows W")
     p.add_argument("--length", type=int, required=True, help="number of free columns L")
-    p.add_argument("--prestretch", type=float, default=1.28, help="alpha = l_eq / l0 (default 1.28)")
+    p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
+                   help=f"alpha = l_eq / l0 (default {DEFAULT_PRESTRETCH})")
     p.add_argument("-k", "--modes", type=int, default=None, help="only the lowest K modes")
     p.add_argument("-o", "--output", type=Path, default=None, help="folder for modes.csv and modes.png")
-    p.set_defaults(func=main)
 
 
 def main(args) -> None:
+    from ..io.files import atomic_write
+    from ..lattice import Ladder, normal_modes
     from ..plots import plot_mode_shapes
 
     network = Ladder(args.width, args.length, args.prestretch)

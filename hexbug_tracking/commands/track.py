@@ -2,37 +2,28 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
-from ..errors import ParameterError, VideoError
+NAME = "track"
+HELP = "track ring centres and Hexbug polarities in a video"
+DESCRIPTION = ("Track an active-ladder video: find the W x L rings (size, contrast and marker colour automatic), "
+               "assign lattice sites (row 0 / col 0 top-left in the image), follow every ring to sub-pixel accuracy "
+               "and every Hexbug's polarity (tail-to-head angle), and write the tracks table (one row per frame and "
+               "node, NaN where a node is hidden). Input: a video file (mp4, avi, mkv, ...) or a folder of PNG/TIFF "
+               "images. Work is kept in OUTPUT.partial/ chunk by chunk; --resume continues an interrupted run.")
 
 
-def _roi(text):
-    try:
-        vals = [int(float(v)) for v in text.split(",")]
-    except ValueError:
-        vals = []
-    if len(vals) != 4:
-        raise ParameterError(f"--roi needs x,y,w,h (four integers, pixels), got {text!r}")
-    return vals
+def add_arguments(p) -> None:
+    from ..detect.rings import N_ANGLES
+    from ..lattice import DEFAULT_PRESTRETCH
+    from ..track import DEFAULT_CHUNK
 
-
-def register(subparsers) -> None:
-    from ..detect import N_ANGLES
-
-    p = subparsers.add_parser(
-        "track", help="track ring centres and Hexbug polarities in a video",
-        description="Track an active-ladder video: find the W x L rings (size, contrast and marker colour "
-                    "automatic), assign lattice sites (row 0 / col 0 top-left in the image), follow every ring "
-                    "to sub-pixel accuracy and every Hexbug's polarity (tail-to-head angle), and write the tracks "
-                    "table (one row per frame and node, NaN where a node is hidden). Input: a video file "
-                    "(mp4, avi, mkv, ...) or a folder of PNG/TIFF images. Work is kept in OUTPUT.partial/ "
-                    "chunk by chunk; --resume continues an interrupted run.")
     p.add_argument("video", type=Path, help="video file or folder of images")
     p.add_argument("--width", type=int, required=True, help="number of rows W of the ladder")
     p.add_argument("--length", type=int, required=True, help="number of free columns L")
     p.add_argument("-o", "--output", type=Path, required=True, help="tracks table, .parquet or .csv")
+    p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
+                   help=f"prestretch of the filmed ladder, written to the metadata (default {DEFAULT_PRESTRETCH})")
     p.add_argument("--ring-radius", type=float, default=None, metavar="PX",
                    help="outer ring radius in pixels (default: automatic)")
     p.add_argument("--contrast", choices=("auto", "dark", "light"), default="auto",
@@ -47,30 +38,32 @@ def register(subparsers) -> None:
     p.add_argument("--rays", type=int, default=N_ANGLES, metavar="N",
                    help=f"rays cast per ring (default {N_ANGLES}; more rays, smaller error on clean footage, "
                         "longer measuring: benchmarks/REPORT.md)")
-    p.add_argument("--chunk", type=int, default=500, metavar="FRAMES", help="frames per chunk of saved work")
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="FRAMES",
+                   help=f"frames per chunk of saved work (default {DEFAULT_CHUNK})")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from OUTPUT.partial/")
     p.add_argument("--annotate", type=Path, default=None, metavar="OUT",
                    help="also draw rings, polarity arrows and trajectories: OUT.mp4/.avi or a folder of PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    p.set_defaults(func=main)
 
 
 def main(args) -> None:
-    from ..annotate import annotate_video
-    from ..track import track_video
-    from ..tracks import write_tracks, _format
-    from ..video import TruncatedVideoError
+    import shutil
 
-    _format(args.output)  # an unknown output extension fails before any work
-    roi = _roi(args.roi) if args.roi else None
+    from ..annotate import annotate_video
+    from ..errors import VideoError
+    from ..io.tracks import tracks_format, tracks_metadata, write_tracks
+    from ..io.video import TruncatedVideoError
+    from ..track import track_video
+
+    tracks_format(args.output)  # an unknown output extension fails before any work
     partial = args.output.with_name(args.output.name + ".partial")
     if not args.resume and partial.exists():
         shutil.rmtree(partial)
     try:
         table = track_video(args.video, width=args.width, length=args.length, ring_radius_px=args.ring_radius,
-                            contrast=args.contrast, roi=roi, marker_color=args.marker_color, first=args.first,
+                            contrast=args.contrast, roi=args.roi, marker_color=args.marker_color, first=args.first,
                             last=args.last, chunk=args.chunk, resume_dir=partial, progress=not args.quiet,
-                            fps=args.fps, n_angles=args.rays)
+                            fps=args.fps, n_angles=args.rays, prestretch=args.prestretch)
     except TruncatedVideoError as exc:
         if exc.partial is None:
             raise
@@ -82,11 +75,11 @@ def main(args) -> None:
     if args.annotate is not None:
         annotate_video(args.video, table, args.annotate, progress=not args.quiet)
     if not args.quiet:
-        s = table.attrs["summary"]
-        rm = table.attrs["parameters"]["ring_model"]
+        meta = tracks_metadata(table)
+        s, rm = meta.summary, meta.parameters["ring_model"]
         print(f"tracked {s['frames']} frames x {s['nodes']} nodes in {s['elapsed_s']:.1f} s "
               f"({s['frames_per_s']:.1f} frames/s); nodes found per frame: mean {s['found_per_frame_mean']:.2f}, "
               f"min {s['found_per_frame_min']}; {s['missing']} missing positions in {s['gaps']} gaps "
               f"(longest {s['longest_gap']} frames); rings: {'light' if rm['sign'] > 0 else 'dark'}, "
-              f"radii {rm['r_in']:.2f}/{rm['r_out']:.2f} px, ladder at {table.attrs['lattice_angle_deg']:.2f} deg")
+              f"radii {rm['r_in']:.2f}/{rm['r_out']:.2f} px, ladder at {s['lattice_angle_deg']:.2f} deg")
         print(f"wrote {args.output}" + (f" and {args.annotate}" if args.annotate is not None else ""))

@@ -1,25 +1,23 @@
-"""``hexbug bench``: run every accuracy-vs-time benchmark and write ``OUTDIR/REPORT.md``."""
+"""``hexbug bench``: run every accuracy-vs-time benchmark and write ``OUTDIR/REPORT.md``
+(:func:`modelfit.bench.run.run_bench`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from hexbug_tracking.errors import ParameterError
+NAME = "bench"
+HELP = "measure what accuracy costs in time across the suite; write OUTDIR/REPORT.md"
+DESCRIPTION = ("Run every benchmark script of benchmarks/ against exact ground truth, each in its own process, and "
+               "write OUTDIR/REPORT.md with tables and PNG plots: error vs time of each knob, its Pareto front and "
+               "the default's place on it, stamped with the machine, versions, date and load average. A missing or "
+               "failing benchmark is reported and the others go on. --quick takes a few minutes; the full run under "
+               "an hour on 2 cores.")
 
-__all__ = ["register", "main"]
 
-
-def register(subparsers) -> None:
-    from ..bench import BENCHMARKS
+def add_arguments(p) -> None:
+    from ..bench.run import BENCHMARKS
 
     names = ", ".join(b.name for b in BENCHMARKS)
-    p = subparsers.add_parser(
-        "bench", help="measure what accuracy costs in time across the suite; write OUTDIR/REPORT.md",
-        description="Run every benchmark script of benchmarks/ (" + names + ") against exact ground truth, "
-                    "each in its own process, and write OUTDIR/REPORT.md with tables and PNG plots: error vs time "
-                    "of each knob, its Pareto front and the default's place on it, stamped with the machine, "
-                    "versions, date and load average. A missing or failing benchmark is reported and the others "
-                    "go on. --quick takes a few minutes; the full run under an hour on 2 cores.")
     p.add_argument("--quick", action="store_true", help="small settings of every benchmark (a few minutes; CI)")
     p.add_argument("-o", "--output", type=Path, default=Path("benchmarks"), metavar="OUTDIR",
                    help="report folder (default benchmarks): REPORT.md, report/ with figures and each "
@@ -31,14 +29,11 @@ def register(subparsers) -> None:
                    help="seconds allowed to each benchmark (default 900 with --quick, 2400 otherwise)")
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: redraw OUTDIR/REPORT.md from the results of the last run in OUTDIR")
-    p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from ..bench import run_bench
+    from ..bench.run import run_bench
 
-    if args.timeout is not None and not args.timeout > 0:
-        raise ParameterError(f"--timeout must be > 0 seconds, got {args.timeout}")
     path = run_bench(args.output, quick=args.quick, only=args.only, scripts_dir=args.scripts, timeout=args.timeout,
                      report_only=args.report_only)
     print(f"wrote {path}")

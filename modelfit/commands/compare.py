@@ -1,36 +1,30 @@
-"""``hexbug compare``: experiment against the fitted model, side by side (figures + FIT.json)."""
+"""``hexbug compare``: experiment against the fitted model, side by side (figures + FIT.json;
+:func:`modelfit.fit.compare.compare_figures`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from .fit import add_fit_arguments
+from .fit import add_fit_arguments, run_fit
+
+NAME = "compare"
+HELP = "figures of a recording against the fitted model (spectra, modes, histogram, Pi curve)"
+DESCRIPTION = ("Fit the model to a tracks table (as 'hexbug fit') and write, into OUTDIR, FIT.json and the figures of "
+               "experiment against model: the M_perp spectrum of the data over the model's spread over replicas, the "
+               "polarity mode spectra, the M_perp histograms, and the data point on the model's "
+               "sqrt(<M_perp^2>)-vs-Pi curve with Pi_c = 2(omega_1^2 + D).")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "compare", help="figures of a recording against the fitted model (spectra, modes, histogram, Pi curve)",
-        description="Fit the model to a tracks table (as 'hexbug fit') and write, into OUTDIR, FIT.json and the "
-                    "figures of experiment against model: the M_perp spectrum of the data over the model's "
-                    "spread over replicas, the polarity mode spectra, the M_perp histograms, and the data "
-                    "point on the model's sqrt(<M_perp^2>)-vs-Pi curve with Pi_c = 2(omega_1^2 + D).")
+def add_arguments(p) -> None:
     add_fit_arguments(p, output_help="output folder", budget_help="simulated replicas (default 16, at least 3)")
     p.add_argument("--curve-points", type=int, default=7, help="Pi values of the model curve (default 7)")
-    p.set_defaults(func=main)
 
 
 def main(args) -> None:
-    from hexbug_tracking.errors import ParameterError
+    from ..fit.compare import compare_figures
+    from ..fit.pipeline import format_fit, write_fit_json
 
-    from ..compare import compare_figures
-    from ..fit import format_fit, write_fit_json
-    from .fit import run_fit
-
-    if args.budget < 3:
-        raise ParameterError(f"hexbug compare needs --budget >= 3 replicas, got {args.budget}")
-    if args.curve_points < 2:
-        raise ParameterError(f"--curve-points must be >= 2, got {args.curve_points}")
-    _, result = run_fit(args)
+    result = run_fit(args)
     args.output.mkdir(parents=True, exist_ok=True)
     write_fit_json(result, args.output / "FIT.json")
     print(format_fit(result))

@@ -1,26 +1,25 @@
-"""``hexbug fit``: fit Pi and D to a tracks table, with 95 % intervals, into FIT.json."""
+"""``hexbug fit``: fit Pi and D to a tracks table, with 95 % intervals, into FIT.json
+(:func:`modelfit.fit.pipeline.fit_tracks`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from hexbug_tracking.errors import ParameterError
+NAME = "fit"
+HELP = "fit the model's Pi and D (with 95 %% intervals) to a tracks table"
+DESCRIPTION = ("Fit the elasto-active coupling Pi and the angular noise D of eq:N_harmonic_approx to a tracks table "
+               "(pixels and seconds from a video, or model units from a simulation; a plain CSV with only the tracks "
+               "columns works, the sampling interval comes from 'time'). The structure fitted is the one the file's "
+               "metadata names. Step 1: direct estimate from the equations of motion (v0, kappa, l_a, D_r with "
+               "units). Step 2: --budget replicas simulated like the recording refine it, give bootstrap intervals "
+               "and a goodness of fit. A parameter the data cannot determine is reported as not identifiable (null "
+               "value, unbounded interval, the reason).")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "fit", help="fit the model's Pi and D (with 95 %% intervals) to a tracks table",
-        description="Fit the elasto-active coupling Pi and the angular noise D of eq:N_harmonic_approx to a "
-                    "tracks table (pixels and seconds from a video, or model units from a simulation; a plain "
-                    "CSV with only the tracks columns works, the sampling interval comes from 'time'). Step 1: "
-                    "direct estimate from the equations of motion (v0, kappa, l_a, D_r with units). Step 2: "
-                    "--budget replicas simulated like the recording refine it, give bootstrap intervals and a "
-                    "goodness of fit. A parameter the data cannot determine is reported as not identifiable "
-                    "(null value, unbounded interval, the reason).")
+def add_arguments(p) -> None:
     add_fit_arguments(p, output_help="FIT.json to write",
                       budget_help="simulated replicas for step 2 (default 16; 0 = direct estimate only)")
     p.add_argument("--figures", type=Path, default=None, help="folder for the experiment-vs-model figures")
-    p.set_defaults(func=main)
 
 
 def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
@@ -28,7 +27,8 @@ def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
     p.add_argument("tracks", type=Path, help="tracks table (.parquet or .csv)")
     p.add_argument("--width", type=int, default=None, help="number of rows W (default: from the file)")
     p.add_argument("--length", type=int, default=None, help="number of free columns L (default: from the file)")
-    p.add_argument("--prestretch", type=float, default=1.28, help="alpha of the ideal ladder (default 1.28)")
+    p.add_argument("--prestretch", type=float, default=None,
+                   help="alpha of the ideal ladder (default: from the file's metadata)")
     p.add_argument("-o", "--output", type=Path, required=True, help=output_help)
     p.add_argument("--budget", type=int, default=16, help=budget_help)
     p.add_argument("--seed", type=int, default=0, help="seed of the replicas (default 0)")
@@ -39,30 +39,25 @@ def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
 
 
 def run_fit(args):
-    from hexbug_tracking.tracks import read_tracks, tracks_shape
+    """Read the tracks named on the command line and fit them; returns the FitResult."""
+    from hexbug_tracking.io.tracks import read_tracks
 
-    from ..fit import fit_tracks
+    from ..fit.pipeline import fit_tracks
 
-    if args.budget < 0 or args.budget in (1, 2):
-        raise ParameterError(f"--budget must be 0 or at least 3 replicas, got {args.budget}")
-    table = read_tracks(args.tracks, width=args.width, length=args.length)
-    width, length = tracks_shape(table)
-    result = fit_tracks(table, width=width, length=length, prestretch=args.prestretch, budget=args.budget,
-                        seed=args.seed, separate_stiffness=args.separate_stiffness,
-                        noise_correction=args.noise_correction)
-    return table, result
+    table = read_tracks(args.tracks, width=args.width, length=args.length, prestretch=args.prestretch)
+    return fit_tracks(table, budget=args.budget, seed=args.seed, separate_stiffness=args.separate_stiffness,
+                      noise_correction=args.noise_correction)
 
 
 def main(args) -> None:
-    from ..fit import format_fit, write_fit_json
+    from ..fit.compare import compare_figures
+    from ..fit.pipeline import format_fit, write_fit_json
 
-    _, result = run_fit(args)
+    result = run_fit(args)
     write_fit_json(result, args.output)
     print(format_fit(result))
     print(f"wrote {args.output}")
     if args.figures is not None:
-        from ..compare import compare_figures
-
         paths = compare_figures(result, args.figures, seed=args.seed + 1)
         if "skipped" in paths:
             print(f"figures skipped: {paths['skipped']}")

@@ -1,30 +1,35 @@
-"""``hexbug simulate``: simulate the N-body active ladder and write a tracks table."""
+"""``hexbug simulate``: simulate the N-body active ladder and write a tracks table
+(:func:`modelfit.model.simulate.simulate_ladder`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from hexbug_tracking.errors import ParameterError
+__all__ = ["replica_path"]
 
-__all__ = ["register", "main", "replica_path"]
+NAME = "simulate"
+HELP = "simulate the model ladder (eq. N_harmonic_approx) and write a tracks table"
+DESCRIPTION = ("Integrate du/dt = Pi n - M u, dtheta/dt = n_perp . du/dt + sqrt(2D) xi on a W x L ladder (model "
+               "units: time gamma/k, length l_a; lattice spacing 10 l_a) from u = 0 and random orientations, and "
+               "write the trajectory as a tracks table (model units, exact reference positions in the metadata) that "
+               "'hexbug analyze' reads. With --replicas R > 1, one file per replica: OUT_r000.parquet, "
+               "OUT_r001.parquet, ... (replica r uses stream r of SeedSequence(seed).spawn(R)).")
 
 
-def register(subparsers) -> None:
-    p = subparsers.add_parser(
-        "simulate", help="simulate the model ladder (eq. N_harmonic_approx) and write a tracks table",
-        description="Integrate du/dt = Pi n - M u, dtheta/dt = n_perp . du/dt + sqrt(2D) xi on a W x L ladder "
-                    "(model units: time gamma/k, length l_a; lattice spacing 10 l_a) from u = 0 and random "
-                    "orientations, and write the trajectory as a tracks table (model units, exact reference "
-                    "positions in the metadata) that 'hexbug analyze' reads. With --replicas R > 1, one file "
-                    "per replica: OUT_r000.parquet, OUT_r001.parquet, ... (replica r uses stream r of "
-                    "SeedSequence(seed).spawn(R)).")
+def add_arguments(p) -> None:
+    from hexbug_tracking.lattice import DEFAULT_PRESTRETCH
+
+    from ..model.simulate import DEFAULT_DT, DEFAULT_SPACING_LA
+
     p.add_argument("--width", type=int, default=2, help="number of rows W (default 2)")
     p.add_argument("--length", type=int, default=12, help="number of free columns L (default 12)")
-    p.add_argument("--prestretch", type=float, default=1.28, help="alpha = l_eq / l0 (default 1.28)")
-    p.add_argument("--spacing", type=float, default=None, help="lattice spacing in l_a (default 10)")
+    p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
+                   help=f"alpha = l_eq / l0 (default {DEFAULT_PRESTRETCH})")
+    p.add_argument("--spacing", type=float, default=DEFAULT_SPACING_LA,
+                   help=f"lattice spacing in l_a (default {DEFAULT_SPACING_LA:g})")
     p.add_argument("--pi", type=float, required=True, help="elasto-active coupling Pi = l_e / l_a")
     p.add_argument("--noise", type=float, required=True, help="angular noise D (0: deterministic)")
-    p.add_argument("--dt", type=float, default=None, help="time step in gamma/k (default 0.01)")
+    p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step in gamma/k (default {DEFAULT_DT:g})")
     p.add_argument("--steps", type=int, required=True, help="number of time steps")
     p.add_argument("--save-every", type=int, default=1, help="write every K-th step (default 1)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: fresh entropy)")
@@ -34,7 +39,6 @@ def register(subparsers) -> None:
     p.add_argument("--nonlinear", action="store_true", help="geometric springs instead of the harmonic matrix")
     p.add_argument("--px-per-la", type=float, default=None, help="write x, y in pixels with this scale")
     p.add_argument("-o", "--output", type=Path, required=True, help="output tracks file (.parquet or .csv)")
-    p.set_defaults(func=main)
 
 
 def replica_path(path: Path, r: int, n_replicas: int) -> Path:
@@ -45,18 +49,15 @@ def replica_path(path: Path, r: int, n_replicas: int) -> Path:
 
 
 def main(args) -> None:
+    from hexbug_tracking.io.tracks import tracks_format, write_tracks
     from hexbug_tracking.lattice import Ladder
-    from hexbug_tracking.tracks import write_tracks
 
-    from ..simulate import DEFAULT_DT, DEFAULT_SPACING_LA, simulate_ladder, trajectory_to_tracks
+    from ..model.simulate import simulate_ladder, trajectory_to_tracks
 
-    if args.output.suffix.lower() not in (".parquet", ".pq", ".csv"):
-        raise ParameterError(f"{args.output}: the output must end in .parquet or .csv")
-    spacing = DEFAULT_SPACING_LA if args.spacing is None else args.spacing
-    network = Ladder(args.width, args.length, args.prestretch, spacing=spacing)
-    dt = DEFAULT_DT if args.dt is None else args.dt
+    tracks_format(args.output)  # an unknown output extension fails before any work
+    network = Ladder(args.width, args.length, args.prestretch, spacing=args.spacing)
     long_run = args.steps * network.n_nodes * (args.replicas or 1) > 5e7
-    traj = simulate_ladder(network, pi=args.pi, noise=args.noise, dt=dt, n_steps=args.steps,
+    traj = simulate_ladder(network, pi=args.pi, noise=args.noise, dt=args.dt, n_steps=args.steps,
                            save_every=args.save_every, seed=args.seed, integrator=args.integrator,
                            replicas=args.replicas if (args.replicas or 1) > 1 else None,
                            nonlinear=args.nonlinear, progress=long_run)

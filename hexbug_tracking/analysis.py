@@ -1,0 +1,321 @@
+"""Everything ``hexbug analyze`` measures on a tracks table (video or simulation), and its files.
+
+:func:`analyze_tracks` takes a tracks table (the DataFrame edge); :func:`analyze_arrays` does the
+work on :class:`~hexbug_tracking.arrays.TrackArrays`, so the fit's simulated replicas go through the
+same code as the data; under them, ndarray functions (:mod:`hexbug_tracking.geometry`,
+:mod:`hexbug_tracking.observables`, :mod:`hexbug_tracking.spectrum`). The structure whose normal
+modes are used is the one the table's metadata names. :func:`write_analysis` writes the files of
+:data:`OUTPUT_FILES`; :func:`format_analysis` is the summary for the screen.
+
+Missing detections (NaN ``x``, ``y``, ``theta``) are handled explicitly, observable by observable:
+
+- **lattice frame**: fitted to the per-node *median* over time of the positions seen (NaN
+  ignored); a node never seen takes no part in the fit (its reference still follows from it).
+- **displacements**: NaN where the node was not seen (they are not invented).
+- **M_par, M_perp**: the mean of ``n_i . e`` over the nodes seen in that frame; a frame where
+  fewer than ``min_seen_fraction * N`` nodes are seen is *dropped* (not reported at all).
+- **mode projections**: only frames where all N nodes are seen (a projection onto a normal mode
+  needs the whole field; zero-filling would bias every ``<a_k^2>`` down). If no frame is complete,
+  missing nodes are zero-filled and the field is rescaled by ``sqrt(N / n_seen)`` (stated in the
+  summary as ``mode_frames_policy``).
+- **power spectrum and regime**: on a gap-free series: gaps of at most ``max_gap`` frames (dropped
+  or absent frames) are filled by linear interpolation of ``M_perp`` and ``M_par``; the spectrum
+  and all summary numbers use the longest gap-free stretch that remains.
+
+No NaN reaches a spectrum or a summary number; counts of each treatment are in the summary.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .arrays import TrackArrays, tracks_to_arrays
+from .errors import LatticeError, ParameterError
+from .geometry import LatticeFrame, displacements, polarity_components
+from .io.files import atomic_write, write_json
+from .lattice import NormalModes, normal_modes
+from .observables import (
+    MAX_GAP_FRAMES,
+    MIN_SEEN_FRACTION,
+    fill_short_gaps,
+    longest_finite_run,
+    mode_projections,
+    polarizations,
+)
+from .spectrum import PeakResult, find_peak, regime_label, welch_psd
+
+__all__ = ["Analysis", "analyze_tracks", "analyze_arrays", "write_analysis", "format_analysis", "OUTPUT_FILES",
+           "TIME_UNIT_NAMES"]
+
+#: Files written by :func:`write_analysis`, in order.
+OUTPUT_FILES = ("observables.csv", "modes.csv", "psd.csv", "summary.json", "polarizations.png",
+                "mode_projections.png", "psd.png", "analysis.png")
+#: How the summaries name each time unit of the metadata.
+TIME_UNIT_NAMES = {"s": "s", "model": "model time unit"}
+
+
+@dataclass(eq=False)
+class Analysis:
+    """Everything :func:`analyze_tracks` measures.
+
+    Attributes
+    ----------
+    frames, time : (T,) arrays
+        Frames kept for the polarizations (too-sparse frames dropped) and their times.
+    M_par, M_perp, n_seen : (T,) arrays
+        Polarizations and the number of nodes seen in each kept frame.
+    frame : LatticeFrame
+    displacements : (T_all, N, 2) float array
+        On the full frame grid, lattice spacings, NaN where not seen.
+    modes : NormalModes
+    mode_table : DataFrame
+        index, omega2, kind, harmonic, branch, polarity_ms, displacement_ms, equipartition.
+    psd : DataFrame
+        frequency, angular_frequency, psd (of M_perp on the gap-free stretch).
+    peak : PeakResult
+    summary : dict
+        JSON-ready numbers (no NaN): see :func:`analyze_tracks`.
+    """
+
+    frames: np.ndarray
+    time: np.ndarray
+    M_par: np.ndarray
+    M_perp: np.ndarray
+    n_seen: np.ndarray
+    frame: LatticeFrame
+    displacements: np.ndarray
+    modes: NormalModes
+    mode_table: pd.DataFrame
+    psd: pd.DataFrame
+    peak: PeakResult
+    summary: dict = field(default_factory=dict)
+
+    @property
+    def observables(self) -> pd.DataFrame:
+        """The kept frames as a DataFrame: frame, time, M_par, M_perp, n_seen."""
+        return pd.DataFrame({"frame": self.frames, "time": self.time, "M_par": self.M_par,
+                             "M_perp": self.M_perp, "n_seen": self.n_seen})
+
+
+def analyze_tracks(table: pd.DataFrame, *, modes: NormalModes | None = None, nperseg: int | None = None,
+                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION) -> Analysis:
+    """All observables of a tracks table (video or simulation) and its ladder.
+
+    Parameters
+    ----------
+    table : DataFrame
+        A tracks table (see :mod:`hexbug_tracking.io.tracks`); its metadata gives the structure
+        (W, L, prestretch), the frame rate and, for simulations and scene truth, the exact
+        reference positions.
+    modes : NormalModes, optional
+        All 2N normal modes; default those of the structure the metadata names.
+    nperseg : int, optional
+        Welch segment length in frames (default: see :func:`~hexbug_tracking.spectrum.welch_psd`).
+    max_gap : int
+        Longest run of dropped frames filled by interpolation before the spectrum.
+    min_seen_fraction : float
+        A frame with fewer than this fraction of nodes seen is dropped from M_par, M_perp.
+
+    Returns
+    -------
+    Analysis
+        ``summary`` holds at least ``rms_M_perp``, ``rms_M_par``, ``random_level``
+        (``1/sqrt(2N)``), ``peak_frequency`` (None without a peak), ``peak_angular_frequency``,
+        ``peak_width``, ``regime`` and the numbers that decided it, the Welch window and segment,
+        the lattice frame and the NaN-handling counts.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> analysis = analyze_tracks(read_tracks(sample_data_dir() / "sample_tracks.parquet"))
+    >>> analysis.summary["regime"], round(analysis.summary["peak_frequency"], 2)
+    ('oscillating', 0.3)
+    """
+    return analyze_arrays(tracks_to_arrays(table), modes=modes, nperseg=nperseg, max_gap=max_gap,
+                          min_seen_fraction=min_seen_fraction)
+
+
+def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, nperseg: int | None = None,
+                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION) -> Analysis:
+    """:func:`analyze_tracks` of a tracks table already on its frame grid (same parameters)."""
+    meta = arrays.metadata
+    width_, length_ = meta.structure.width, meta.structure.length
+    n = width_ * length_
+    if min_seen_fraction < 0 or min_seen_fraction > 1:
+        raise ParameterError(f"min_seen_fraction must lie in [0, 1], got {min_seen_fraction}")
+    if max_gap < 0:
+        raise ParameterError(f"max_gap must be >= 0 frames, got {max_gap}")
+    frames, time, positions, theta = arrays.frames, arrays.time, arrays.positions, arrays.theta
+    reference = meta.reference_positions
+    frame = arrays.lattice_frame()
+    if modes is None:
+        modes = normal_modes(meta.structure.network())
+    if modes.vectors.shape[0] != 2 * n:
+        raise LatticeError(f"the modes are for {modes.vectors.shape[0] // 2} nodes, the ladder has {n}")
+
+    u = displacements(positions, frame)
+    comp = polarity_components(theta, frame.e_par, frame.e_perp)
+    m_par, m_perp = polarizations(theta, frame.e_par, frame.e_perp, min_seen_fraction=min_seen_fraction)
+    seen = np.isfinite(theta)
+    n_seen = seen.sum(axis=1)
+    kept = np.isfinite(m_perp)
+    if kept.sum() < 2:
+        raise LatticeError(f"fewer than two frames have at least {min_seen_fraction:.0%} of the nodes seen: "
+                           "nothing to analyse")
+
+    # mode projections: complete frames only (see module docstring)
+    complete = seen.all(axis=1)
+    if complete.any():
+        policy = "complete frames only"
+        pol = comp[complete]
+        disp = u[complete]
+    else:
+        policy = "no complete frame: missing nodes zero-filled, field rescaled by sqrt(N / n_seen)"
+        use = n_seen > 0
+        scale = np.sqrt(n / n_seen[use])[:, None, None]
+        pol = np.nan_to_num(comp[use]) * scale
+        disp = np.nan_to_num(u[use]) * scale
+    a_pol = mode_projections(pol, modes.vectors)
+    a_disp = mode_projections(disp, modes.vectors)
+    mode_table = modes.table()
+    mode_table["polarity_ms"] = np.mean(a_pol ** 2, axis=0)
+    mode_table["displacement_ms"] = np.mean(a_disp ** 2, axis=0)
+    mode_table["equipartition"] = 1.0 / (2 * n)
+
+    # gap-free series for the spectrum and the summary
+    perp_f, n_filled = fill_short_gaps(m_perp, max_gap=max_gap)
+    par_f, _ = fill_short_gaps(m_par, max_gap=max_gap)
+    start, stop = longest_finite_run(perp_f)
+    seg_perp, seg_par = perp_f[start:stop], par_f[start:stop]
+    fs = meta.fps
+    psd_result = welch_psd(seg_perp, fs=fs, nperseg=nperseg)
+    peak = find_peak(psd_result.frequency, psd_result.psd)
+    increments = np.angle(np.exp(1j * np.diff(theta[start:stop], axis=0)))
+    regime = regime_label(seg_perp, n_nodes=n, peak=peak, angular_increments=increments)
+
+    time_unit = TIME_UNIT_NAMES[meta.time_unit]
+    n_frames_total = len(frames)
+    summary = {
+        "n_nodes": n, "width": width_, "length": length_, "prestretch": meta.structure.prestretch,
+        "rms_M_perp": float(np.sqrt(np.mean(seg_perp ** 2))),
+        "rms_M_par": float(np.sqrt(np.mean(seg_par ** 2))),
+        "mean_M_perp": float(np.mean(seg_perp)), "mean_M_par": float(np.mean(seg_par)),
+        "random_level": 1.0 / np.sqrt(2 * n), "random_band": 1.0 / np.sqrt(n),
+        "peak_frequency": peak.frequency, "peak_angular_frequency": peak.angular_frequency,
+        "peak_width": peak.width, "peak_angular_width": None if peak.width is None else 2 * np.pi * peak.width,
+        "peak_prominence": peak.prominence, "peak_reason": peak.reason,
+        "frequency_unit": f"cycles per {time_unit}", "angular_frequency_unit": f"rad per {time_unit}",
+        **regime,
+        "psd_window": psd_result.window, "psd_nperseg": psd_result.nperseg,
+        "psd_noverlap": psd_result.noverlap, "psd_n_segments": psd_result.n_segments,
+        "psd_detrend": psd_result.detrend, "psd_sampling_rate": fs,
+        "psd_frequency_resolution": psd_result.resolution,
+        "segment_start_frame": int(frames[start]), "segment_stop_frame": int(frames[stop - 1]),
+        "segment_n_frames": int(stop - start), "segment_duration": float(time[stop - 1] - time[start]),
+        "lattice_rotation_deg": frame.rotation_deg, "lattice_spacing": frame.spacing,
+        "lattice_origin": frame.origin.tolist(), "e_par": frame.e_par.tolist(), "e_perp": frame.e_perp.tolist(),
+        "lattice_residual_rms": frame.residual_rms,
+        "reference_source": "given" if reference is not None else "fitted to the median positions",
+        "n_frames_total": n_frames_total,
+        "n_frames_absent": int((~arrays.present).sum()),
+        "n_missing_detections": int((~seen).sum()),
+        "n_frames_dropped": int((~kept).sum()),
+        "min_seen_fraction": min_seen_fraction,
+        "n_frames_interpolated": int(n_filled), "max_gap_frames": int(max_gap),
+        "n_mode_frames": int(len(a_pol)), "mode_frames_policy": policy,
+        "polarity_projection_sum": float(np.mean(np.sum(a_pol ** 2, axis=1))),
+        "dominant_polarity_mode": int(mode_table["index"].iloc[int(np.argmax(mode_table["polarity_ms"]))]),
+        "dominant_polarity_mode_ms": float(mode_table["polarity_ms"].max()),
+        "equipartition": 1.0 / (2 * n),
+        "time_unit": time_unit,
+    }
+    psd_table = pd.DataFrame({"frequency": psd_result.frequency, "angular_frequency": 2 * np.pi * psd_result.frequency,
+                              "psd": psd_result.psd})
+    return Analysis(frames=frames[kept], time=time[kept], M_par=m_par[kept], M_perp=m_perp[kept],
+                    n_seen=n_seen[kept], frame=frame, displacements=u, modes=modes, mode_table=mode_table,
+                    psd=psd_table, peak=peak, summary=summary)
+
+
+def write_analysis(analysis: Analysis, outdir: str | Path, *, figures: bool = True) -> list[Path]:
+    """Write the files of :data:`OUTPUT_FILES` for an analysis, each atomically.
+
+    Parameters
+    ----------
+    analysis : Analysis
+    outdir : path
+        Created if needed.
+    figures : bool
+        Also write the PNG figures.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> analysis = analyze_tracks(read_tracks(sample_data_dir() / "sample_tracks.parquet"))
+    >>> [p.name for p in write_analysis(analysis, tempfile.mkdtemp(), figures=False)]
+    ['observables.csv', 'modes.csv', 'psd.csv', 'summary.json']
+    """
+    from . import plots
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    def put(name, write):
+        atomic_write(outdir / name, write)
+        written.append(outdir / name)
+
+    obs = analysis.observables
+    put("observables.csv", lambda tmp: obs.to_csv(tmp, index=False, float_format="%.10g"))
+    put("modes.csv", lambda tmp: analysis.mode_table.to_csv(tmp, index=False, float_format="%.10g"))
+    put("psd.csv", lambda tmp: analysis.psd.to_csv(tmp, index=False, float_format="%.10g"))
+    written.append(write_json(outdir / "summary.json", analysis.summary))
+    if figures:
+        s = analysis.summary
+        unit = s["frequency_unit"].replace("cycles per s", "Hz")
+        ax = plots.plot_polarizations(analysis.time, analysis.M_par, analysis.M_perp, n_nodes=s["n_nodes"],
+                                      time_unit=s["time_unit"])
+        ax.set_title(f"regime: {s['regime']}", fontsize="medium", loc="right")
+        figs = {"polarizations.png": ax.figure}
+        ax = plots.plot_mode_projections(analysis.mode_table["polarity_ms"].to_numpy(),
+                                         analysis.mode_table["kind"].to_numpy(), n_nodes=s["n_nodes"])
+        figs["mode_projections.png"] = ax.figure
+        figs["psd.png"] = plots.plot_psd(analysis.psd["frequency"], analysis.psd["psd"], peak=analysis.peak,
+                                         frequency_unit=unit).figure
+        figs["analysis.png"] = plots.plot_analysis(analysis)
+        for name, fig in figs.items():
+            put(name, lambda tmp, fig=fig: fig.savefig(tmp, dpi=120, format="png"))
+    return written
+
+
+def format_analysis(analysis: Analysis) -> str:
+    """The key numbers of an analysis, a few lines for the screen.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> text = format_analysis(analyze_tracks(read_tracks(sample_data_dir() / "sample_tracks.parquet")))
+    >>> text.splitlines()[-1].startswith("regime: oscillating")
+    True
+    """
+    s = analysis.summary
+    unit = s["frequency_unit"]
+    peak = ("no peak" if s["peak_frequency"] is None else
+            f"{s['peak_frequency']:.4g} {unit} (omega = {s['peak_angular_frequency']:.4g} "
+            f"{s['angular_frequency_unit']})")
+    return "\n".join([
+        f"{s['width']} x {s['length']} ladder, {s['segment_n_frames']} frames analysed "
+        f"({s['n_frames_dropped']} dropped, {s['n_frames_interpolated']} interpolated)",
+        f"rms M_perp = {s['rms_M_perp']:.4f}, rms M_par = {s['rms_M_par']:.4f}, "
+        f"random level 1/sqrt(2N) = {s['random_level']:.4f}",
+        f"peak of the M_perp spectrum: {peak}",
+        f"regime: {s['regime']} ({s['regime_reason']})"])

@@ -1,0 +1,403 @@
+"""First frame: find every ring of an image with no prior knowledge, and the head-marker colour.
+
+:func:`find_rings` scans circle responses over scales (an image pyramid), takes the scale of the
+ring's outer edge, measures the ring model (radii, contrast, floor) from the median radial profile
+about the candidates and refines every candidate with
+:func:`~hexbug_tracking.detect.measure.measure_rings`; :func:`estimate_colors` then fills in the marker
+colour of the :class:`~hexbug_tracking.detect.rings.RingModel`.
+Every later frame is measured by :func:`~hexbug_tracking.detect.measure.measure_rings` from the
+previous centres.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pandas as pd
+
+from ..errors import ParameterError, VideoError
+from .measure import measure_rings
+from .rings import RAY_STEP_PX, RingModel, to_gray
+
+__all__ = ["find_rings", "estimate_colors", "parse_color", "circle_kernels"]
+
+_NAMED_COLORS = {"red": (0, 0, 255), "green": (0, 255, 0), "blue": (255, 0, 0), "yellow": (0, 255, 255),
+                 "cyan": (255, 255, 0), "magenta": (255, 0, 255), "orange": (0, 165, 255),
+                 "white": (255, 255, 255), "black": (0, 0, 0)}
+
+
+def parse_color(value) -> tuple[float, float, float] | None:
+    """A marker colour as (B, G, R) floats from a name, ``#rrggbb``, ``r,g,b`` text or a 3-sequence (R, G, B).
+
+    Returns None for None or ``"auto"``.
+    """
+    if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
+        return None
+    if isinstance(value, str):
+        text = value.strip().lower()
+        if text in _NAMED_COLORS:
+            return tuple(float(v) for v in _NAMED_COLORS[text])
+        try:
+            if text.startswith("#") and len(text) == 7:
+                rgb = [int(text[i:i + 2], 16) for i in (1, 3, 5)]
+            else:
+                rgb = [int(float(v)) for v in text.split(",")]
+        except ValueError:
+            rgb = []
+        if len(rgb) != 3:
+            raise ParameterError(f"marker colour {value!r} not understood; give a name ({', '.join(_NAMED_COLORS)}), "
+                                 "#rrggbb or r,g,b")
+    else:
+        rgb = [float(v) for v in value]
+    if len(rgb) != 3 or not all(0 <= v <= 255 for v in rgb):
+        raise ParameterError(f"marker colour {value!r}: need three values 0..255 (R, G, B)")
+    return float(rgb[2]), float(rgb[1]), float(rgb[0])
+
+
+def circle_kernels(r: float):
+    """Kernels that average the radial component of the gradient over a circle of radius ``r`` (pixels).
+
+    Convolving the x and y image gradients with them and adding gives the circle response used by
+    the first-frame search and by the re-acquisition of a lost ring.
+
+    Returns
+    -------
+    kx, ky : (2n+1, 2n+1) float32 arrays, ``n = ceil(r + 1.5)``
+    """
+    n = int(math.ceil(r + 1.5))
+    yy, xx = np.mgrid[-n:n + 1, -n:n + 1].astype(float)
+    rho = np.hypot(xx, yy)
+    k = np.clip(1.0 - np.abs(rho - r), 0, None)
+    k /= k.sum()
+    rho[rho == 0] = 1.0
+    return (k * xx / rho).astype(np.float32), (k * yy / rho).astype(np.float32)
+
+
+def _candidate_scales(shape, ring_radius_px):
+    """(level, radius-at-level) pairs to scan; radii 5..11 px at each pyramid level."""
+    h, w = shape
+    base = np.geomspace(5.0, 10.5, 10)
+    out = []
+    for level in range(8):
+        f = 2 ** level
+        for r in base:
+            full = r * f
+            if full > min(h, w) / 3:
+                continue
+            if ring_radius_px is not None and not (0.75 * ring_radius_px <= full <= 1.3 * ring_radius_px):
+                continue
+            out.append((level, float(r)))
+    if ring_radius_px is not None and not out:
+        raise ParameterError(f"ring radius {ring_radius_px:g} px does not fit a {w} x {h} frame")
+    return out
+
+
+def _peaks(resp: np.ndarray, r: float, threshold: float) -> np.ndarray:
+    size = 2 * int(r) + 1
+    dil = cv2.dilate(resp, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size)))
+    ys, xs = np.nonzero((resp >= dil) & (resp > threshold))
+    order = np.argsort(-resp[ys, xs])
+    return np.column_stack([xs[order], ys[order], resp[ys, xs][order]])
+
+
+def _sample(gray32, x, y):
+    """Bilinear grey levels of a float32 image at float coordinates (any shape); NaN off the image.
+
+    ``cv2.remap`` (coordinates to 1/32 pixel): plenty for the first frame's coarse steps, which
+    the ring fit refines, and many times faster than indexing.
+    """
+    shape = np.shape(x)
+    mx = np.asarray(x, np.float32).reshape(-1, shape[-1] if len(shape) else 1)
+    my = np.asarray(y, np.float32).reshape(mx.shape)
+    out = cv2.remap(gray32, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return out.reshape(shape)
+
+
+def _radial_profiles(gray32, centres, radii, n_angles=64):
+    """Median grey level at each of ``radii`` about each of ``centres``: (N, len(radii)) array."""
+    a = np.linspace(0, 2 * np.pi, n_angles, endpoint=False)
+    x = centres[:, 0, None, None] + radii[None, None, :] * np.cos(a)[None, :, None]
+    y = centres[:, 1, None, None] + radii[None, None, :] * np.sin(a)[None, :, None]
+    return np.nanmedian(_sample(gray32, x, y), axis=1)
+
+
+def _circle_fit(px, py, keep):
+    """Algebraic circle fits, one per row of the (N, K) points where ``keep``: centres (N,), radii (N,).
+
+    Least squares of ``x^2 + y^2 = a x + b y + c`` by its normal equations (coordinates relative to
+    the first point of each row, for conditioning).
+    """
+    ox, oy = px[:, :1], py[:, :1]
+    x, y, w = px - ox, py - oy, keep.astype(float)
+    cols = (x, y, np.ones_like(x))
+    rhs = x * x + y * y
+    M = np.array([[(w * u * v).sum(axis=1) for v in cols] for u in cols]).transpose(2, 0, 1)
+    v = np.array([(w * u * rhs).sum(axis=1) for u in cols]).T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ok = np.abs(np.linalg.det(M)) > 0
+        sol = np.full((len(M), 3), np.nan)
+        sol[ok] = np.linalg.solve(M[ok], v[ok][..., None])[..., 0]
+    cx, cy = sol[:, 0] / 2, sol[:, 1] / 2
+    r = np.sqrt(np.maximum(sol[:, 2] + cx ** 2 + cy ** 2, 0.0))
+    return cx + ox[:, 0], cy + oy[:, 0], r
+
+
+def _coarse_centres(gray32, centres, r_guess, n_angles=64):
+    """Centres (to ~0.5 px) of the circles through the outermost strong edge on rays from each of ``centres``.
+
+    Up to three passes, each casting rays from the last centre; a candidate whose fit fails or jumps
+    further than half a ring radius keeps the centre it had.
+    """
+    radii = np.arange(0.6 * r_guess, 1.2 * r_guess, RAY_STEP_PX)
+    a = 2 * np.pi * np.arange(n_angles) / n_angles
+    ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
+    c = np.array(centres, float).reshape(-1, 2)
+    active = np.ones(len(c), bool)
+    for _ in range(3):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
+        cx, cy = c[idx, 0, None, None], c[idx, 1, None, None]
+        P = _sample(gray32, cx + radii * ca, cy + radii * sa)  # (n, rays, radii)
+        ok_ray = np.all(np.isfinite(P), axis=2)
+        inside = ok_ray.sum(axis=1) >= 8  # fewer rays inside the frame: the candidate keeps its centre
+        active[idx[~inside]] = False
+        idx, cx, cy, P, ok_ray = idx[inside], cx[inside], cy[inside], P[inside], ok_ray[inside]
+        if not len(idx):
+            break
+        dP = np.abs(np.diff(np.where(ok_ray[..., None], P, 0.0), axis=2))
+        strong = dP > 0.5 * dP.max(axis=2, keepdims=True)
+        j = dP.shape[2] - 1 - np.argmax(strong[..., ::-1], axis=2)
+        r_e = 0.5 * (radii[j] + radii[j + 1])
+        px, py = cx[..., 0] + r_e * ca[:, 0], cy[..., 0] + r_e * sa[:, 0]
+        keep = ok_ray.copy()
+        for _ in range(3):  # fit, then drop the points off the circle (robustly), twice more
+            ncx, ncy, rr = _circle_fit(px, py, keep)
+            res = np.hypot(px - ncx[:, None], py - ncy[:, None]) - rr[:, None]
+            kept = np.where(keep, res, np.nan)
+            med = np.nanmedian(kept, axis=1)[:, None]
+            mad = 1.4826 * np.nanmedian(np.abs(kept - med), axis=1)[:, None]
+            new = ok_ray & (np.abs(res - med) <= np.maximum(3 * mad, 0.5))
+            enough = new.sum(axis=1) >= 8
+            keep = np.where(enough[:, None], new, keep)
+            if not enough.any():
+                break
+        shift = np.hypot(ncx - c[idx, 0], ncy - c[idx, 1])
+        moved = np.isfinite(shift) & (shift <= 0.5 * r_guess)
+        c[idx[moved]] = np.column_stack([ncx, ncy])[moved]
+        active[idx] = moved & (shift >= 0.3)
+    return c
+
+
+def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_px: float | None = None,
+               contrast: str = "auto", roi=None, marker_color=None, source: str = "frame") -> pd.DataFrame:
+    """Find every ring of a frame, with no prior knowledge but (optionally) how many there are.
+
+    Parameters
+    ----------
+    frame : (H, W, 3) uint8 BGR or (H, W) grey array
+    n_expected : int, optional
+        W * L; used to pick the ring scale (the scale where that many equal circles stand out).
+    ring_radius_px : float, optional
+        Outer radius of a ring (pixels) if known; restricts the scale search to +-25 %.
+    contrast : {"auto", "dark", "light"}
+        Dark rings on a light floor, light rings on a dark floor, or decide from the image.
+    roi : (x, y, w, h) ints, optional
+        Only look there (pixels).
+    marker_color : str or (R, G, B), optional
+        Head-marker colour (see :func:`parse_color`); default: the most saturated colour inside
+        the rings.
+    source : str
+        Name used in error messages.
+
+    Returns
+    -------
+    DataFrame
+        One row per ring: ``x``, ``y`` (refined centre, pixels), ``score`` (circle response),
+        ``r_in``, ``r_out`` (pixels), ``contrast`` (grey levels).
+        ``attrs["model"]`` holds the :class:`RingModel`.
+
+    Raises
+    ------
+    VideoError
+        If no ring-like circle is found at all.
+    """
+    if contrast not in ("auto", "dark", "light"):
+        raise ParameterError(f"contrast must be 'auto', 'dark' or 'light', got {contrast!r}")
+    gray_full = to_gray(frame).astype(np.float32, copy=False)
+    h_full, w_full = gray_full.shape
+    x0 = y0 = 0
+    gray = gray_full
+    if roi is not None:
+        x0, y0, rw, rh = (int(v) for v in roi)
+        if rw <= 0 or rh <= 0 or x0 < 0 or y0 < 0 or x0 + rw > w_full or y0 + rh > h_full:
+            raise ParameterError(f"roi {tuple(roi)} does not lie inside the {w_full} x {h_full} frame")
+        gray = gray_full[y0:y0 + rh, x0:x0 + rw]
+    scales = _candidate_scales(gray.shape, ring_radius_px)
+    scan = _ScaleScan(gray, n_expected)
+    # The coarse pyramid levels first: the fine ones cost nearly all the time (level 0 has the full
+    # frame's pixels) and are needed only for small rings. When the coarse scan finds exactly the
+    # expected number of rings it is the answer; otherwise every scale is scanned.
+    coarse = [s for s in scales if s[0] >= _FAST_MIN_LEVEL]
+    if n_expected and coarse and len(coarse) < len(scales):
+        try:
+            df = _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in coarse], n_expected,
+                                      contrast, marker_color, source)
+        except VideoError:
+            df = None
+        if df is not None and len(df) == n_expected:
+            return df
+    return _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in scales], n_expected, contrast,
+                                marker_color, source)
+
+
+#: Lowest pyramid level of the first, fast scale scan (rings of outer radius >= 20 px are seen there).
+_FAST_MIN_LEVEL = 2
+
+
+class _ScaleScan:
+    """Circle response of an image at (pyramid level, radius): ``scan(level, r)`` gives
+    ``(level, r, score, peaks)``, score being the median of the ``n_expected`` strongest peaks (4
+    if not known). Pyramid levels, gradients and responses are computed once, when first asked for.
+    """
+
+    def __init__(self, gray, n_expected):
+        self._levels = [np.asarray(gray, np.float32)]
+        self._grads = {}
+        self._done = {}
+        self.n_expected = n_expected
+
+    def _gradients(self, level):
+        if level not in self._grads:
+            while len(self._levels) <= level:
+                self._levels.append(cv2.pyrDown(self._levels[-1]))
+            g = self._levels[level]
+            self._grads[level] = (cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3))
+        return self._grads[level]
+
+    def __call__(self, level, r):
+        if (level, r) not in self._done:
+            kx, ky = circle_kernels(r)
+            gx, gy = self._gradients(level)
+            resp = np.abs(cv2.filter2D(gx, -1, kx, borderType=cv2.BORDER_CONSTANT)
+                          + cv2.filter2D(gy, -1, ky, borderType=cv2.BORDER_CONSTANT))
+            peaks = _peaks(resp, r, 0.0)
+            k = self.n_expected if self.n_expected else max(1, min(len(peaks), 4))
+            top = peaks[:k, 2]
+            self._done[level, r] = (level, r, float(np.median(top)) if len(top) >= k else 0.0, peaks)
+        return self._done[level, r]
+
+
+def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, contrast, marker_color, source):
+    """The rings at the best of the scanned scales ``results`` (from :class:`_ScaleScan`)."""
+    best = max(s[2] for s in results)
+    if not best > 0:
+        raise VideoError(f"{source}: no ring found (the frame has no circular edges)")
+    # The largest scale (local maximum of the response) that responds nearly as well as the best:
+    # the outer edge of the rings, not the smaller head markers or the inner edge.
+    good = []
+    for k, s in enumerate(results):
+        nb = [results[j][2] for j in (k - 1, k + 1) if 0 <= j < len(results) and results[j][0] == s[0]]
+        if s[2] >= 0.6 * best and all(s[2] >= v for v in nb):
+            good.append(s)
+    level, r, score, peaks = max(good, key=lambda s: s[1] * 2 ** s[0])
+    f = 2 ** level
+    strong = peaks[peaks[:, 2] >= 0.3 * score]
+    centres = strong[:, :2] * f + (f - 1) / 2.0 + np.asarray(offset, float)
+    r_guess = r * f
+    # Coarse centres from the outermost strong edge on each ray, then contrast and radii from the
+    # median radial profile about them.
+    centres = _coarse_centres(gray_full, centres, r_guess)
+    radii = np.arange(0.4 * r_guess, 1.5 * r_guess, RAY_STEP_PX)
+    floor = float(np.median(gray[::4, ::4]))  # (a 1/16 sample: the same level, 16 times faster)
+    profiles = _radial_profiles(gray_full, centres, radii) - floor
+    # the ring model comes from the strongest candidates (as many as there are rings, if known)
+    main = np.zeros(len(strong), bool)
+    main[:n_expected if n_expected else max(1, int((strong[:, 2] >= 0.7 * score).sum()))] = True
+    if contrast == "auto":
+        sign = 1 if np.median(profiles[main].max(axis=1) + profiles[main].min(axis=1)) > 0 else -1
+    else:
+        sign = 1 if contrast == "light" else -1
+    prof = np.median(sign * profiles[main], axis=0)
+    k_peak = int(np.argmax(prof))
+    peak = float(prof[k_peak])
+    if not peak > 0:
+        raise VideoError(f"{source}: no {'light' if sign > 0 else 'dark'} ring found; check --contrast")
+    half = peak / 2
+    out_idx = k_peak + int(np.argmax(prof[k_peak:] < half)) if np.any(prof[k_peak:] < half) else len(prof) - 1
+    in_idx = int(np.nonzero(prof[:k_peak] < half)[0][-1]) if np.any(prof[:k_peak] < half) else 0
+    r_out = radii[out_idx - 1] + (prof[out_idx - 1] - half) / (prof[out_idx - 1] - prof[out_idx]) * RAY_STEP_PX
+    r_in = radii[in_idx] + (half - prof[in_idx]) / (prof[in_idx + 1] - prof[in_idx]) * RAY_STEP_PX
+    model = RingModel(r_in=float(r_in), r_out=float(r_out), sign=sign, contrast=peak, floor=floor)
+    # Keep candidates that look like rings of that size; refine them (several passes: the first
+    # guess may be a pixel or two off).
+    keep = (sign * profiles).max(axis=1) > 0.3 * peak
+    centres = centres[keep]
+    scores = strong[keep, 2]
+    coarse = measure_rings(gray_full, None, centres, replace(model, search_px=max(2.0 ** level, 0.25 * r_in)),
+                           iterations=2, engine="auto", polarity=False)
+    centres = np.where(coarse["ok"][:, None], np.column_stack([coarse["x"], coarse["y"]]), centres)
+    res = measure_rings(gray_full, None, centres, model, iterations=3, engine="auto", polarity=False)
+    ok = res["ok"]
+    df = pd.DataFrame({"x": res["x"][ok], "y": res["y"][ok], "score": scores[ok], "r_in": res["r_in"][ok],
+                       "r_out": res["r_out"][ok], "contrast": res["contrast"][ok]})
+    # Rings are disjoint: drop duplicates closer than a ring diameter (keep the stronger).
+    xy = df[["x", "y"]].to_numpy(float)
+    keep_idx = []
+    for i in np.argsort(-df["score"].to_numpy()):
+        if all(math.hypot(*(xy[i] - xy[j])) > 1.5 * model.r_out for j in keep_idx):
+            keep_idx.append(i)
+    df = df.iloc[sorted(keep_idx)].reset_index(drop=True)
+    if len(df):
+        model = replace(model, r_in=float(df["r_in"].median()), r_out=float(df["r_out"].median()),
+                        contrast=float(df["contrast"].median()))
+        model = estimate_colors(frame, df[["x", "y"]].to_numpy(float), model, marker_color=marker_color)
+    df.attrs["model"] = model
+    return df
+
+
+def estimate_colors(frame, centres, model: RingModel, *, marker_color=None) -> RingModel:
+    """Fill in the marker colour, tolerance and typical area of a :class:`RingModel`.
+
+    The marker colour is ``marker_color`` if given, else the median colour of the most saturated
+    1 % of the pixels inside the rings (the marker is the most colourful thing there). Its tolerance
+    is 40 % of the colour distance to the nearest of the floor and the body colours.
+    """
+    frame = np.asarray(frame)
+    if frame.ndim != 3:
+        return replace(model, marker=None, marker_area=0.0)
+    h, w = frame.shape[:2]
+    pix = []
+    r_lim = model.r_in - 1.0
+    for cx, cy in centres:
+        xs = np.arange(max(0, int(cx - r_lim)), min(w, int(cx + r_lim) + 2))
+        ys = np.arange(max(0, int(cy - r_lim)), min(h, int(cy + r_lim) + 2))
+        xx, yy = np.meshgrid(xs, ys)
+        inside = np.hypot(xx - cx, yy - cy) < r_lim
+        pix.append(frame[yy[inside], xx[inside]].astype(float))
+    pix = np.concatenate(pix) if pix else np.zeros((0, 3))
+    if len(pix) < 10:
+        return replace(model, marker=None)
+    gray = pix @ np.array([0.114, 0.587, 0.299])
+    floorish = np.abs(gray - model.floor) < 0.15 * model.contrast
+    floor_col = np.median(pix[floorish], axis=0) if floorish.sum() > 10 else np.full(3, model.floor)
+    body = ~floorish
+    body_col = np.median(pix[body], axis=0) if body.sum() > 10 else floor_col
+    if marker_color is not None:
+        mc = np.array(parse_color(marker_color), float)
+    else:
+        sat = pix.max(axis=1) - pix.min(axis=1)
+        top = sat >= np.quantile(sat, 0.99)
+        if sat[top].min() < 40:
+            return replace(model, marker=None)
+        mc = np.median(pix[top], axis=0)
+    tol = 0.4 * min(np.linalg.norm(mc - floor_col), np.linalg.norm(mc - body_col))
+    if tol < 15:
+        return replace(model, marker=None)
+    model = replace(model, marker=tuple(float(v) for v in mc), marker_tolerance=float(tol))
+    res = measure_rings(frame, None, np.asarray(centres, float), model, iterations=1, engine="auto")
+    area = float(np.median(res["marker_weight"])) if len(res["marker_weight"]) else 0.0
+    return replace(model, marker_area=area) if area > 1.0 else replace(model, marker=None)

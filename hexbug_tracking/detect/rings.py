@@ -1,0 +1,341 @@
+"""Ring detection, sub-pixel ring-centre refinement and Hexbug polarity, frame by frame.
+
+The node position is the centre of a ring (an annulus of known inner and outer radius), never the
+centroid of the Hexbug inside it. The centre comes from a fit of two concentric circles to edge
+points found along ``n_angles`` rays cast from the current estimate: on each ray the profile is
+sampled (bilinear, 0.5 px steps) across the ring wall and the outer and inner edges are placed where
+the profile crosses half-way between the wall level and the floor level *of that ray* (so an
+illumination gradient does not bias it). Rays spoiled by a spring, the Hexbug or an occluder (the
+profile does not return to the floor level, or the contrast is wrong) are dropped, then edge points
+with outlying residuals are dropped (median absolute deviation), and the fit is repeated after
+re-casting the rays from the new centre. Anti-aliasing and blur move both edges of a ring radially,
+symmetrically about its centre, so the centre is unbiased.
+
+The polarity is the Hexbug's body axis from the second moments of the body inside the ring (its
+contrast against the floor, the ring wall excluded), with head and tail told apart by the head
+marker (pixels close to the marker colour) or, where the marker is not seen, by continuity with
+the previous frame (first frame: the body sits ahead of the ring centre, the Hexbug pushes forward).
+
+Layers (docs/architecture.md): :func:`~hexbug_tracking.detect.first_frame.find_rings` (first frame,
+whole image, returns a DataFrame); :func:`~hexbug_tracking.detect.measure.measure_rings` (one frame,
+known rings, ndarrays, engine switch); under it this module's :func:`measure_rings_numpy` (the plain
+numpy reference) and :func:`hexbug_tracking.detect._numba.measure_rings_numba` (compiled), which
+share the constants defined here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = ["RingModel", "measure_rings_numpy", "to_gray", "is_black", "RAY_STEP_PX", "N_ANGLES", "N_TAIL",
+           "MIN_CONTRAST_FRACTION", "FLOOR_TOLERANCE", "OUTLIER_SIGMAS", "OUTLIER_FLOOR_PX", "MIN_POINT_FRACTION",
+           "RECAST_PX", "BODY_THRESHOLD"]
+
+#: Radial step of the profile samples along each ray (pixels).
+RAY_STEP_PX = 0.5
+#: Default number of rays cast per ring (the knob curve in benchmarks/REPORT.md): about 0.008 px on
+#: clean 720p frames; 64 rays give ~0.012 px, 128 rays ~0.006 px at 1.3x the measuring time.
+N_ANGLES = 96
+#: Samples at each end of a ray that give its floor level.
+N_TAIL = 3
+#: A ray's edge is kept when its wall contrast is at least this fraction of the ring's median.
+MIN_CONTRAST_FRACTION = 0.5
+#: ... and its floor level is within this fraction of the contrast of the ring's median floor.
+FLOOR_TOLERANCE = 0.2
+#: Edge points further than this many robust standard deviations from the circle are dropped.
+OUTLIER_SIGMAS = 3.5
+#: ... but never closer than this (pixels): on a clean frame the scatter is tiny.
+OUTLIER_FLOOR_PX = 0.03
+#: A ring is measured only if this fraction of its 2 * n_angles edge points survive.
+MIN_POINT_FRACTION = 0.3
+#: Rays are cast again from the new centre only if the fit moved it by more than this (pixels):
+#: rays from a centre that far off still meet the edges where they are (see benchmarks/track_knobs).
+RECAST_PX = 0.5
+#: Body pixels: contrast above this fraction of the largest contrast inside the ring.
+BODY_THRESHOLD = 0.2
+
+
+@dataclass(frozen=True)
+class RingModel:
+    """What every ring of one video looks like (found on the first frame, fixed afterwards).
+
+    Attributes
+    ----------
+    r_in, r_out : float
+        Radii of the inner and outer edges of the wall (pixels, half-level contour).
+    sign : int
+        +1 for rings lighter than the floor, -1 for darker.
+    contrast : float
+        Median wall-minus-floor grey-level difference (positive, grey levels).
+    floor : float
+        Median floor grey level.
+    marker : (3,) tuple of float or None
+        Head-marker colour (B, G, R), None when no marker was found.
+    marker_tolerance : float
+        Colour distance (grey levels) below which a pixel counts as marker.
+    marker_area : float
+        Typical summed marker weight of one Hexbug (pixels) on the first frame.
+    search_px : float
+        Extra reach of the rays (pixels) for a first guess that may be far off.
+    """
+
+    r_in: float
+    r_out: float
+    sign: int
+    contrast: float
+    floor: float
+    marker: tuple | None = None
+    marker_tolerance: float = 60.0
+    marker_area: float = 0.0
+    search_px: float = 0.0
+
+    @property
+    def wall(self) -> float:
+        return self.r_out - self.r_in
+
+    @property
+    def margin(self) -> float:
+        """How far beyond the wall each ray reaches (pixels), which bounds the motion per frame.
+
+        ``max(5, 1.25 * wall, search_px)``.
+        """
+        return max(5.0, 1.25 * self.wall, self.search_px)
+
+    @property
+    def contrast_name(self) -> str:
+        return "light" if self.sign > 0 else "dark"
+
+
+def to_gray(frame: np.ndarray) -> np.ndarray:
+    """Grey levels (H, W) of a BGR (H, W, 3) or grey (H, W) frame: uint8 for uint8 input, else float32.
+
+    (8-bit grey is what OpenCV's conversion gives anyway; keeping it 8-bit spares a full-frame copy.)
+    """
+    frame = np.asarray(frame)
+    if frame.ndim == 3:
+        if frame.dtype != np.uint8 and frame.dtype != np.float32:
+            frame = frame.astype(np.float32)
+        frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    if frame.dtype == np.uint8:
+        return np.ascontiguousarray(frame)
+    return np.ascontiguousarray(frame, np.float32)
+
+
+def _bilinear(g, x, y):
+    """Bilinear interpolation of ``g`` at float coordinates; NaN outside the image."""
+    h, w = g.shape
+    x0 = np.floor(x)
+    y0 = np.floor(y)
+    inside = (x0 >= 0) & (y0 >= 0) & (x0 <= w - 2) & (y0 <= h - 2)
+    xi = np.where(inside, x0, 0).astype(np.intp)
+    yi = np.where(inside, y0, 0).astype(np.intp)
+    fx = x - x0
+    fy = y - y0
+    v = (g[yi, xi] * (1 - fx) * (1 - fy) + g[yi, xi + 1] * fx * (1 - fy)
+         + g[yi + 1, xi] * (1 - fx) * fy + g[yi + 1, xi + 1] * fx * fy)
+    return np.where(inside, v, np.nan)
+
+
+def _edges_numpy(gray, cx, cy, model, n_angles):
+    """Edge points of one ring from rays cast at (cx, cy): (x, y, edge) arrays, edge 0 = outer."""
+    m = model.margin
+    radii = np.arange(model.r_in - m, model.r_out + m + 1e-9, RAY_STEP_PX)
+    ang = 2 * np.pi * np.arange(n_angles) / n_angles
+    ca, sa = np.cos(ang), np.sin(ang)
+    P = model.sign * (_bilinear(gray, cx + radii[None, :] * ca[:, None], cy + radii[None, :] * sa[:, None])
+                      - model.floor)
+    good_ray = np.all(np.isfinite(P), axis=1)
+    P = np.where(good_ray[:, None], P, 0.0)
+    n_r = len(radii)
+    idx = np.arange(n_r)
+    band = (radii >= model.r_in - m / 2) & (radii <= model.r_out + m / 2)
+    Pb = np.where(band[None, :], P, -np.inf)
+    kp = np.argmax(Pb, axis=1)
+    peak = P[np.arange(n_angles), kp]
+    fo = P[:, -N_TAIL:].mean(axis=1)
+    fi = P[:, :N_TAIL].mean(axis=1)
+    # median radial profile; only its maximum is used, taken near the peak of the mean profile
+    k_mean = int(np.argmax(P.sum(axis=0)))
+    near = slice(max(0, k_mean - 2), min(n_r, k_mean + 3))
+    profile = np.median(P[good_ray][:, near], axis=0) if good_ray.any() else np.zeros(1)
+    xs, ys, es = [], [], []
+    contrast_all = []
+    for edge, fl in ((0, fo), (1, fi)):
+        c = peak - fl
+        t = (peak + fl) / 2
+        below = P < t[:, None]
+        if edge == 0:
+            cand = below & (idx[None, :] > kp[:, None])
+            has = cand.any(axis=1)
+            j = np.argmax(cand, axis=1)
+            j0, j1 = np.maximum(j - 1, 0), j
+            # beyond the crossing the profile must stay below the threshold (no spring, no neighbour)
+            after = np.where(idx[None, :] >= (j + 2)[:, None], P, -np.inf).max(axis=1)
+            clean = after < t
+        else:
+            cand = below & (idx[None, :] < kp[:, None])
+            has = cand.any(axis=1)
+            j = n_r - 1 - np.argmax(cand[:, ::-1], axis=1)
+            j0, j1 = np.minimum(j + 1, n_r - 1), j
+            before = np.where(idx[None, :] <= (j - 2)[:, None], P, -np.inf).max(axis=1)
+            clean = before < t
+        c_med = np.median(c[good_ray]) if good_ray.any() else 0.0
+        fl_med = np.median(fl[good_ray]) if good_ray.any() else 0.0
+        ok = (good_ray & has & clean & (c > MIN_CONTRAST_FRACTION * c_med) & (c > 0)
+              & (np.abs(fl - fl_med) < FLOOR_TOLERANCE * abs(c_med)))
+        rows = np.arange(n_angles)
+        p0, p1 = P[rows, j0], P[rows, j1]
+        denom = np.where(p0 != p1, p0 - p1, 1.0)
+        frac = np.clip((p0 - t) / denom, 0.0, 1.0)
+        r_cross = radii[j0] + (radii[j1] - radii[j0]) * frac
+        ok &= np.isfinite(r_cross)
+        xs.append(cx + r_cross[ok] * ca[ok])
+        ys.append(cy + r_cross[ok] * sa[ok])
+        es.append(np.full(int(ok.sum()), edge))
+        contrast_all.append(c[ok])
+    cont = np.concatenate(contrast_all)
+    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(es),
+            float(np.median(cont)) if len(cont) else 0.0, radii, profile, float(np.median(fi[good_ray])) if good_ray.any() else 0.0)
+
+
+def _fit_concentric(x, y, e, cx, cy, r_out, r_in):
+    """Gauss-Newton fit of two concentric circles with robust rejection; returns cx, cy, r_out, r_in, keep."""
+    keep = np.ones(len(x), bool)
+    for sweep in range(3):
+        for _ in range(4):
+            xk, yk, ek = x[keep], y[keep], e[keep]
+            dx, dy = xk - cx, yk - cy
+            rho = np.hypot(dx, dy)
+            rho = np.where(rho > 0, rho, 1e-9)
+            res = rho - np.where(ek == 0, r_out, r_in)
+            J = np.column_stack([-dx / rho, -dy / rho, -(ek == 0).astype(float), -(ek == 1).astype(float)])
+            has = J[:, 2:].any(axis=0)
+            J = J[:, np.r_[True, True, has]]
+            step = np.linalg.lstsq(J, -res, rcond=None)[0]
+            cx += step[0]
+            cy += step[1]
+            k = 2
+            if has[0]:
+                r_out += step[k]
+                k += 1
+            if has[1]:
+                r_in += step[k]
+            if abs(step[0]) + abs(step[1]) < 1e-6:
+                break
+        if sweep == 2:
+            break
+        rho = np.hypot(x - cx, y - cy)
+        res = rho - np.where(e == 0, r_out, r_in)
+        new_keep = np.ones(len(x), bool)
+        for edge in (0, 1):
+            sel = e == edge
+            if sel.sum() < 3:
+                continue
+            r_sel = res[sel & keep]
+            med = np.median(r_sel) if len(r_sel) else 0.0
+            mad = 1.4826 * np.median(np.abs(r_sel - med)) if len(r_sel) else 0.0
+            tol = max(OUTLIER_SIGMAS * mad, OUTLIER_FLOOR_PX)
+            new_keep[sel] = np.abs(res[sel] - med) <= tol
+        if np.array_equal(new_keep, keep) or new_keep.sum() < 6:
+            break
+        keep = new_keep
+    return cx, cy, r_out, r_in, keep
+
+
+def _refine_one(gray, cx, cy, model, n_angles, iterations):
+    out = dict(ok=False, x=np.nan, y=np.nan, r_in=np.nan, r_out=np.nan, contrast=0.0, n_points=0, rms=np.nan,
+               interior=0.0)
+    for it in range(iterations):
+        x, y, e, contrast, radii, profile, interior = _edges_numpy(gray, cx, cy, model, n_angles)
+        if len(x) < MIN_POINT_FRACTION * 2 * n_angles or (e == 0).sum() < 6:
+            return out
+        ncx, ncy, r_out, r_in, keep = _fit_concentric(x, y, e, cx, cy, model.r_out, model.r_in)
+        shift = math.hypot(ncx - cx, ncy - cy)
+        cx, cy = ncx, ncy
+        if shift > model.margin or not np.isfinite(shift):
+            return out
+        if shift < RECAST_PX:
+            break
+    if keep.sum() < MIN_POINT_FRACTION * 2 * n_angles:
+        return out
+    # the surviving points must surround the centre, not sit on one side of it
+    ang = np.arctan2(y[keep] - cy, x[keep] - cx)
+    if math.hypot(np.cos(ang).mean(), np.sin(ang).mean()) > 0.5:
+        return out
+    tol = max(1.0, 0.08 * model.r_out)
+    if (abs(r_out - model.r_out) > tol or abs(r_in - model.r_in) > tol or contrast < 0.4 * model.contrast
+            or min((e[keep] == 0).sum(), (e[keep] == 1).sum()) < 0.2 * n_angles):
+        return out
+    rho = np.hypot(x[keep] - cx, y[keep] - cy)
+    res = rho - np.where(e[keep] == 0, r_out, r_in)
+    # a real ring: a thin circular wall (small residuals) whose median profile has the ring's contrast
+    if np.sqrt(np.mean(res ** 2)) > 0.3 + 0.25 * model.wall or profile.max() < MIN_CONTRAST_FRACTION * model.contrast:
+        return out
+    out.update(ok=True, x=cx, y=cy, r_in=r_in, r_out=r_out, contrast=contrast, n_points=int(keep.sum()),
+               rms=float(np.sqrt(np.mean(res ** 2))), interior=interior)
+    return out
+
+
+def _polarity_one(frame, gray, cx, cy, model, interior):
+    """Body axis angle (mod pi), body centroid and marker centroid of one Hexbug (numpy reference)."""
+    h, w = gray.shape
+    r_lim = model.r_in - 1.0
+    x0, x1 = max(0, int(math.floor(cx - r_lim))), min(w - 1, int(math.ceil(cx + r_lim)))
+    y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
+    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+    dx, dy = xx - cx, yy - cy
+    inside = dx * dx + dy * dy < r_lim * r_lim
+    b = np.abs(model.sign * (gray[y0:y1 + 1, x0:x1 + 1] - model.floor) - interior)
+    b = np.where(inside, b, 0.0)
+    t0 = BODY_THRESHOLD * b.max()
+    wgt = np.clip(b - t0, 0, None)
+    m0 = wgt.sum()
+    result = dict(phi=np.nan, bx=np.nan, by=np.nan, mx=np.nan, my=np.nan, marker_weight=0.0, elong=0.0)
+    if not m0 > 0:
+        return result
+    bx, by = (wgt * dx).sum() / m0, (wgt * dy).sum() / m0
+    ux, uy = dx - bx, dy - by
+    mu20, mu02, mu11 = (wgt * ux * ux).sum() / m0, (wgt * uy * uy).sum() / m0, (wgt * ux * uy).sum() / m0
+    result.update(phi=0.5 * math.atan2(2 * mu11, mu20 - mu02), bx=bx, by=by,
+                  elong=math.hypot(mu20 - mu02, 2 * mu11) / max(mu20 + mu02, 1e-12))
+    if model.marker is not None and frame is not None and frame.ndim == 3:
+        col = frame[y0:y1 + 1, x0:x1 + 1].astype(np.float32)
+        dist = np.sqrt(((col - np.asarray(model.marker, np.float32)) ** 2).sum(axis=2))
+        mw = np.where(inside, np.clip(1.0 - dist / model.marker_tolerance, 0, None), 0.0)
+        s = mw.sum()
+        result["marker_weight"] = float(s)
+        if s > 0:
+            result.update(mx=(mw * dx).sum() / s, my=(mw * dy).sum() / s)
+    return result
+
+
+def measure_rings_numpy(frame, gray, centres, model, n_angles, iterations, polarity):
+    """The plain numpy reference of :func:`hexbug_tracking.detect.measure.measure_rings` (same contract)."""
+    n = len(centres)
+    keys = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
+            "marker_weight", "elong")
+    out = {k: np.full(n, np.nan) for k in keys}
+    out["ok"] = np.zeros(n, bool)
+    out["n_points"] = np.zeros(n, int)
+    out["marker_weight"] = np.zeros(n)
+    for i, (cx, cy) in enumerate(centres):
+        if not (np.isfinite(cx) and np.isfinite(cy)):
+            continue
+        r = _refine_one(gray, float(cx), float(cy), model, n_angles, iterations)
+        for k in ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms"):
+            out[k][i] = r[k]
+        if r["ok"] and polarity:
+            p = _polarity_one(frame, gray, r["x"], r["y"], model, r["interior"])
+            for k, v in p.items():
+                out[k][i] = v
+    return out
+
+
+def is_black(frame: np.ndarray, *, level: float = 8.0) -> bool:
+    """True if every pixel of the frame is darker than ``level`` grey levels (a blank frame)."""
+    return bool(np.asarray(frame).max() < level)
+

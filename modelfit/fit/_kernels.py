@@ -1,0 +1,342 @@
+"""Arithmetic of the direct fit (:mod:`modelfit.fit.direct`): Gram sums, output-error criterion,
+angular regressor.
+
+The hot loop (the per-mode response to the polarities and the block Gram sums) is a numba kernel,
+:func:`grams_numba`, with the plain numpy reference :func:`grams_numpy` kept for the tests.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from scipy import optimize
+
+__all__ = ["OutputError", "grams_numba", "grams_numpy", "jackknife_positions", "minimize_log_kappa",
+           "angle_regressor", "angle_block_stats", "angle_solve"]
+
+
+def hold_weights(lam: np.ndarray, dt: float):
+    """a = exp(-lam dt) and first-order-hold weights w0 (for p(t)) and w1 (for p(t+1))."""
+    h = lam * dt
+    a = np.exp(-h)
+    small = h < 1e-3
+    hs = np.where(small, 1.0, h)
+    # w0 = (1 - e^-h (1 + h)) / (lam^2 dt) = dt * (1 - e^-h(1+h)) / h^2
+    g0 = np.where(small, 0.5 - h / 3 + h * h / 8, (1 - a * (1 + hs)) / hs ** 2)
+    g_all = np.where(small, 1 - h / 2 + h * h / 6, -np.expm1(-hs) / hs)
+    return a, dt * g0, dt * (g_all - g0)
+
+
+def grams_numpy(q, p, obs, a, w0, w1, starts):
+    """Reference: response F by recursion, then per-block Grams of [q, F, 1, a^t] (B, K, 4, 4)."""
+    t_len, k = q.shape
+    f = np.empty_like(p)
+    f[0] = w1 * p[0]
+    for t in range(1, t_len):
+        f[t] = a * f[t - 1] + w0 * p[t - 1] + w1 * p[t]
+    with np.errstate(under="ignore"):
+        tr = a[None, :] ** np.arange(t_len)[:, None]
+    w = obs[:, None, None] * np.stack([q, f, np.ones_like(f), tr], axis=-1)
+    wt = np.ascontiguousarray(w.transpose(1, 2, 0))                 # (K, 4, T)
+    bounds = list(starts) + [t_len]
+    return np.stack([wt[:, :, s:e] @ wt[:, :, s:e].transpose(0, 2, 1) for s, e in zip(bounds[:-1], bounds[1:])])
+
+
+@numba.njit(cache=True)
+def grams_numba(q, p, obs, a, w0, w1, starts):
+    """Compiled kernel of :func:`grams_numpy` (same recursion, same sums)."""
+    t_len, k = q.shape
+    nb = starts.size
+    g = np.zeros((nb, k, 4, 4))
+    f = np.zeros(k)
+    tr = np.ones(k)
+    b = 0
+    for t in range(t_len):
+        while b + 1 < nb and t >= starts[b + 1]:
+            b += 1
+        for m in range(k):
+            if t == 0:
+                f[m] = w1[m] * p[0, m]
+            else:
+                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
+                tr[m] = tr[m] * a[m]
+                if tr[m] < 1e-300:
+                    tr[m] = 0.0
+        if obs[t] > 0:
+            for m in range(k):
+                qq = q[t, m]
+                ff = f[m]
+                ee = tr[m]
+                gb = g[b, m]
+                gb[0, 0] += qq * qq
+                gb[0, 1] += qq * ff
+                gb[0, 2] += qq
+                gb[0, 3] += qq * ee
+                gb[1, 1] += ff * ff
+                gb[1, 2] += ff
+                gb[1, 3] += ff * ee
+                gb[2, 2] += 1.0
+                gb[2, 3] += ee
+                gb[3, 3] += ee * ee
+    for b in range(nb):
+        for m in range(k):
+            for i in range(4):
+                for j in range(i):
+                    g[b, m, i, j] = g[b, m, j, i]
+    return g
+
+
+def scaled_pinv(zz: np.ndarray) -> np.ndarray:
+    """Pseudo-inverse of a stack of small Gram matrices, column-scaled; vanishing columns (a transient
+    that has decayed to nothing) drop out instead of overflowing."""
+    d = np.sqrt(np.maximum(np.einsum("kii->ki", zz), 0.0))
+    alive = d > 1e-90  # the transient column of a fast mode decays to nothing
+    ds = np.where(alive, d, 1.0)
+    both = alive[:, :, None] & alive[:, None, :]
+    zs = np.where(both, zz / ds[:, :, None] / ds[:, None, :], 0.0)
+    inv = np.linalg.pinv(zs, rcond=1e-12)
+    return np.where(both, inv / ds[:, :, None] / ds[:, None, :], 0.0)
+
+
+class OutputError:
+    """Output-error fit of the position equation in the mode basis.
+
+    ``q_k(t) = v0 F_k(t; lam_k) + r_k + s_k exp(-lam_k t dt) + e_k(t)`` where ``F_k`` is the exact
+    response of mode ``k`` (rate ``lam_k = kappa omega_k^2``) to the measured polarity projection
+    ``p_k`` (first-order hold between frames), ``r_k`` the reference (fitted unless known) and
+    ``s_k`` the initial transient. The regressors are built from the angles only, so localization
+    noise on the positions is plain output noise: least squares stays unbiased, at any frame
+    interval.
+    """
+
+    def __init__(self, q, obs, p, omega2, kind_perp, dt, ref_known, starts, engine="numba"):
+        self.engine = engine
+        self.q = np.where(obs[:, None], q, 0.0)
+        self.obs = obs.astype(float)
+        self.p = p
+        self.omega2 = omega2
+        self.kind_perp = kind_perp
+        self.dt = dt
+        self.ref_known = ref_known
+        self.starts = starts
+        self.tt = np.arange(len(q)) * dt
+        self._cache = {}
+
+    def kappas(self, log_kappa):
+        lk = np.atleast_1d(log_kappa)
+        return np.where(self.kind_perp, np.exp(lk[-1]), np.exp(lk[0]))
+
+    def response(self, lam):
+        """F (T, K) for the rates lam (K,)."""
+        from scipy.signal import lfilter
+
+        a, w0, w1 = hold_weights(lam, self.dt)
+        f = np.empty_like(self.p)
+        for k in range(len(lam)):
+            f[:, k] = lfilter([w1[k], w0[k]], [1.0, -a[k]], self.p[:, k])
+        return f  # same recursion as the Gram kernels: f[0] = w1 p[0], f[t] = a f[t-1] + w0 p[t-1] + w1 p[t]
+
+    def block_grams(self, lam):
+        """Per-block sums of the products of [q, F, 1, transient] per mode: (B, K, 4, 4)."""
+        key = tuple(np.round(np.log(lam), 12))
+        if key in self._cache:
+            return self._cache[key]
+        a, w0, w1 = hold_weights(lam, self.dt)
+        if self.engine == "numba":
+            g = grams_numba(self.q, self.p, self.obs, a, w0, w1, self.starts.astype(np.int64))
+        else:
+            g = grams_numpy(self.q, self.p, self.obs, a, w0, w1, self.starts)
+        if len(self._cache) > 400:
+            self._cache.clear()
+        self._cache[key] = g
+        return g
+
+    def profile(self, g):
+        """Per-mode profiled sums (S_qq, S_qF, S_FF) from Grams (K, 4, 4) after removing the nuisances."""
+        nz = [3] if self.ref_known else [2, 3]
+        zinv = scaled_pinv(g[:, nz][:, :, nz])
+        zq = g[:, nz, 0]
+        zf = g[:, nz, 1]
+        sqq = g[:, 0, 0] - np.einsum("kz,kzy,ky->k", zq, zinv, zq)
+        sqf = g[:, 0, 1] - np.einsum("kz,kzy,ky->k", zq, zinv, zf)
+        sff = g[:, 1, 1] - np.einsum("kz,kzy,ky->k", zf, zinv, zf)
+        return sqq, sqf, sff
+
+    def solve_sums(self, g):
+        """v0, SSE and per-mode nuisances from a summed Gram (K, 4, 4)."""
+        sqq, sqf, sff = self.profile(g)
+        den = sff.sum()
+        v0 = sqf.sum() / den if den > 0 else 0.0
+        sse = sqq - 2 * v0 * sqf + v0 ** 2 * sff
+        return float(v0), float(max(sse.sum(), 0.0)), sse, float(den)
+
+    def sse(self, log_kappa, drop=None):
+        g = self.block_grams(self.kappas(log_kappa) * self.omega2)
+        gs = g.sum(0) if drop is None else g.sum(0) - g[drop]
+        return self.solve_sums(gs)[1]
+
+    def nuisances(self, log_kappa, v0):
+        """r_k and s_k at the full-data optimum."""
+        g = self.block_grams(self.kappas(log_kappa) * self.omega2).sum(0)
+        nz = [3] if self.ref_known else [2, 3]
+        rhs = g[:, nz, 0] - v0 * g[:, nz, 1]
+        coef = np.einsum("kzy,ky->kz", scaled_pinv(g[:, nz][:, :, nz]), rhs)
+        if self.ref_known:
+            return np.zeros(len(self.omega2)), coef[:, 0]
+        return coef[:, 0], coef[:, 1]
+
+    def fitted(self, log_kappa, v0):
+        """Model displacements q - r (T, K) from the fitted response and transient."""
+        lam = self.kappas(log_kappa) * self.omega2
+        r, s = self.nuisances(log_kappa, v0)
+        a, w0, w1 = hold_weights(lam, self.dt)
+        f = self.response(lam)
+        with np.errstate(under="ignore"):
+            tr = a[None, :] ** np.arange(len(f))[:, None]
+        return v0 * f + s * tr, r
+
+
+def jackknife_positions(oe: OutputError, lk, separate: bool, n_blocks: int):
+    """Delete-a-block optima (log kappa, v0) from a quadratic fit of the SSE on a small grid.
+
+    The per-block Grams are computed once per grid point, so each deletion costs nothing; the grid
+    is widened until every deletion's optimum lies inside it.
+    """
+    lk = np.atleast_1d(np.asarray(lk, float))
+    half = 0.01
+    omega2, perp = oe.omega2, oe.kind_perp
+    for _ in range(6):
+        offs = np.linspace(-half, half, 5)
+        grams = [oe.block_grams(np.exp(lk[0] + o) * omega2) if not separate else None for o in offs]
+        out, inside = [], True
+        if not separate:
+            tot = [g.sum(0) for g in grams]
+            for b in range(n_blocks):
+                vals = np.array([oe.solve_sums(t - g[b])[1] for t, g in zip(tot, grams)])
+                v0s = np.array([oe.solve_sums(t - g[b])[0] for t, g in zip(tot, grams)])
+                c2, c1, c0 = np.polyfit(offs, vals, 2)
+                x = -c1 / (2 * c2) if c2 > 0 else offs[int(np.argmin(vals))]
+                inside &= abs(x) <= half
+                out.append((np.array([lk[0] + x]), float(np.polyval(np.polyfit(offs, v0s, 2), x))))
+        else:
+            gpar = [oe.block_grams(np.exp(lk[0] + o) * omega2) for o in offs]
+            gperp = [oe.block_grams(np.exp(lk[-1] + o) * omega2) for o in offs]
+            pts = [(i, j) for i in range(5) for j in range(5)]
+            comb = {(i, j): np.where(perp[None, :, None, None], gperp[j], gpar[i]) for i, j in pts}
+            design = np.array([[1, offs[i], offs[j], offs[i] ** 2, offs[i] * offs[j], offs[j] ** 2] for i, j in pts])
+            for b in range(n_blocks):
+                vals = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[1] for ij in pts])
+                c = np.linalg.lstsq(design, vals, rcond=None)[0]
+                hess = np.array([[2 * c[3], c[4]], [c[4], 2 * c[5]]])
+                try:
+                    x = -np.linalg.solve(hess, c[1:3])
+                except np.linalg.LinAlgError:
+                    x = np.zeros(2)
+                inside &= bool(np.all(np.abs(x) <= half))
+                v0s = np.array([oe.solve_sums(comb[ij].sum(0) - comb[ij][b])[0] for ij in pts])
+                cv = np.linalg.lstsq(design, v0s, rcond=None)[0]
+                v0b = float(cv @ np.array([1, x[0], x[1], x[0] ** 2, x[0] * x[1], x[1] ** 2]))
+                out.append((lk + x, v0b))
+        if inside:
+            break
+        half *= 4
+    return out
+
+
+def minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
+    """Grid + Brent on log kappa (or coordinate-wise for the par/perp pair)."""
+    def one_d(f, a, b, n):
+        grid = np.linspace(a, b, n)
+        vals = np.array([f(x) for x in grid])
+        vals = np.where(np.isfinite(vals), vals, np.inf)
+        i = int(np.argmin(vals))
+        res = optimize.minimize_scalar(f, bounds=(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]), method="bounded",
+                                       options={"xatol": 1e-6})
+        return float(res.x), i in (0, n - 1)
+    if not separate:
+        x, edge = one_d(fun, lo, hi, n_grid) if start is None else one_d(fun, start[0] - 0.3, start[0] + 0.3, 7)
+        return np.array([x]), edge
+    x = np.array([0.5 * (lo + hi)] * 2) if start is None else np.array(start, float)
+    edge = False
+    for it in range(4):
+        for j in range(2):
+            def fj(v, j=j):
+                y = x.copy(); y[j] = v
+                return fun(y)
+            if start is None and it == 0:
+                x[j], e = one_d(fj, lo, hi, n_grid)
+            else:
+                x[j], e = one_d(fj, x[j] - 0.3, x[j] + 0.3, 7)
+            edge |= e
+    return x, edge
+
+
+# ----------------------------------------------------------------------------------------------
+# angle equation
+# ----------------------------------------------------------------------------------------------
+
+def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
+    """Predicted drift regressor of the angular increments, from the state at t only.
+
+    ``x_t,i = n_perp(theta_t,i) . [u_pred(t+1) - u(t)]_i``: the displacement increment the position
+    equation predicts over one frame from the state at ``t`` with the polarities held (exact in each
+    mode), so ``dtheta ~ x / l_a``. Only time-``t`` quantities enter, so the regressor does not
+    respond to the angular noise of the interval (the observed increment would: fast modes follow
+    the polarities within the frame). Returns x (T-1, N), the increments y (T-1, N), the validity
+    mask and the two terms of the sampling-interval correction (T-1, N).
+    """
+    t_len, n = theta.shape
+    one_a = 1.0 - a
+    dq = -one_a * q + c + v0 * (one_a / lam) * p                   # (T, K)
+    du = (dq @ phi.T).reshape(t_len, n, 2)
+    npx, npy = -np.sin(theta), np.cos(theta)
+    x = npx * du[..., 0] + npy * du[..., 1]
+    y = np.angle(np.exp(1j * (theta[1:] - theta[:-1])))
+    ok = complete[:-1, None] & np.isfinite(y) & np.isfinite(theta[:-1])
+    x = x[:-1]
+    # terms of the sampling-interval correction of the noise (see _noise_time): n . (kappa M u) and
+    # n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp, m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2
+    r = c / np.where(one_a > 0, one_a, 1.0)
+    kmu = (((q - r) * lam) @ phi.T).reshape(t_len, n, 2)
+    nmu = (np.cos(theta) * kmu[..., 0] + np.sin(theta) * kmu[..., 1])[:-1]
+    dt = -np.log(a[0]) / lam[0]
+    h = lam * dt
+    m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
+    bm = (phi * m) @ phi.T
+    mxx, myy = np.diag(bm)[0::2], np.diag(bm)[1::2]
+    mxy = np.array([bm[2 * i, 2 * i + 1] for i in range(n)])
+    mm = (npx ** 2 * mxx + npy ** 2 * myy + 2 * npx * npy * mxy)[:-1]
+    z = lambda arr: np.where(ok, arr, 0.0)
+    return z(x), z(y), ok, z(nmu), z(mm)
+
+
+def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm):
+    """Block sums for the angular regression dtheta = beta x + noise (x from :func:`angle_regressor`)."""
+    ok1 = ok[:-1] & ok[1:]
+    b = blocks[:-1]
+    out = {}
+    for name, val in (("n", ok.astype(float)), ("xx", x * x), ("xy", x * y), ("yy", y * y),
+                      ("nmu", nmu), ("mm", mm)):
+        out[name] = np.bincount(b, weights=val.sum(axis=1), minlength=n_blocks)
+    b1 = blocks[:-2]
+    # instrument: the regressor of the previous frame (its angle noise is independent of this increment's)
+    out["zy"] = np.bincount(blocks[1:-1], weights=(x[:-1] * y[1:] * ok1).sum(axis=1), minlength=n_blocks)
+    out["zx"] = np.bincount(blocks[1:-1], weights=(x[:-1] * x[1:] * ok1).sum(axis=1), minlength=n_blocks)
+    for name, val in (("n1", ok1.astype(float)), ("xx1", x[:-1] * x[1:] * ok1),
+                      ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
+        out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
+    return out
+
+
+def angle_solve(s, noise_on):
+    """beta, residual variance g0 and lag-1 autocovariance g1 of the angular regression from sums."""
+    n, n1 = s["n"], max(s["n1"], 1.0)
+    if noise_on and s["zx"] > 0:
+        # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
+        # instrumental variable = the previous frame's regressor
+        beta = s["zy"] / s["zx"]
+    else:
+        beta = s["xy"] / s["xx"] if s["xx"] > 0 else 0.0
+    g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
+    g1 = (s["yy1"] - beta * s["xy1"] + beta ** 2 * s["xx1"]) / n1
+    return beta, g0, g1

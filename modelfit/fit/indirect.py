@@ -1,0 +1,333 @@
+"""Step 2 of ``hexbug fit``: through the simulator (indirect inference, parametric bootstrap, goodness of fit).
+
+The fitted model is simulated with the recording's sampling interval, length, node count and
+measured localization noise (positions and angles), in the recording's own units, and every
+replica goes through exactly the same code as the data: :func:`modelfit.fit.direct.fit_direct`
+for the parameters and :func:`hexbug_tracking.analysis.analyze_arrays` for the observables.
+
+* **Refinement (indirect inference with the direct estimator as auxiliary statistic).** With
+  ``b(theta) = E[log theta_hat*] - log theta`` measured on replicas simulated at the direct
+  estimate, the refined value is ``log theta_II = log theta_hat - b`` (one bias-correction step; it
+  removes what the direct estimator still misses: the first-order hold within a frame, the
+  Euler-Maruyama scheme of the simulator, the noise corrections).
+* **Uncertainty (parametric bootstrap).** The spread of ``log theta_hat*`` over the replicas gives
+  the 95 % interval ``theta_II * exp(+-1.96 sd)`` (normal in log: positive parameters, stable with a
+  few tens of replicas).
+* **Goodness of fit.** The observables of the data (``<M_perp^2>``, ``<M_par^2>``, peak frequency and
+  width of the M_perp spectrum, the mean squared polarity projections of the lowest modes, the
+  M_perp histogram) are compared with their distribution over the replicas: a z-score per
+  observable, a Monte-Carlo p-value of their sum of squares, and a verdict. A model that does not
+  describe the data is said so in words.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from hexbug_tracking.analysis import analyze_arrays
+from hexbug_tracking.arrays import TrackArrays
+from hexbug_tracking.errors import ParameterError
+from hexbug_tracking.lattice import SpringNetwork, normal_modes
+
+from ..model.simulate import simulate_ladder
+from .direct import DirectFit, fit_direct
+from .estimate import Z95, Estimate
+
+__all__ = ["IndirectFit", "simulate_like", "replica_statistics", "indirect_fit", "check_budget", "OBSERVABLES",
+           "GOF_P_THRESHOLD", "MAX_SIM_DT"]
+
+#: Observables compared between data and model (names in :attr:`IndirectFit.observables`).
+OBSERVABLES = ("ms_M_perp", "ms_M_par", "peak_frequency", "peak_width", "mode1_ms", "mode2_ms", "mode3_ms",
+               "hist_M_perp")
+#: Below this Monte-Carlo p-value the model is declared not to describe the data.
+GOF_P_THRESHOLD = 0.01
+#: Largest integration step of the replicas, model time units.
+MAX_SIM_DT = 1e-2
+
+
+@dataclass
+class IndirectFit:
+    """Result of :func:`indirect_fit`.
+
+    Attributes
+    ----------
+    Pi, D : Estimate
+        Refined values with bootstrap 95 % intervals (or the reason they could not be refined).
+    direct : DirectFit
+        The direct estimate it started from.
+    bias : dict
+        ``log`` bias of the direct estimator at the direct estimate, per parameter.
+    observables : dict
+        Per observable: data value, model mean and sd over replicas, z-score.
+    goodness_of_fit : dict
+        ``p_value``, ``statistic``, ``model_describes_data`` (bool), ``verdict`` (text).
+    n_simulations : int
+    seconds : float
+    replicas : dict
+        Per-replica direct estimates (``Pi``, ``D``) and observables, for figures and tests.
+    """
+
+    Pi: Estimate
+    D: Estimate
+    direct: DirectFit
+    bias: dict = field(default_factory=dict)
+    observables: dict = field(default_factory=dict)
+    goodness_of_fit: dict = field(default_factory=dict)
+    n_simulations: int = 0
+    seconds: float = 0.0
+    simulation: dict = field(default_factory=dict)
+    replicas: dict = field(default_factory=dict)
+
+
+def _observable_vector(analysis) -> dict:
+    """The compared numbers of one Analysis (no NaN: a missing peak is frequency 0, width 0)."""
+    s = analysis.summary
+    table = analysis.mode_table.sort_values("index")
+    ms = table["polarity_ms"].to_numpy()
+    return {"ms_M_perp": float(np.mean(analysis.M_perp ** 2)), "ms_M_par": float(np.mean(analysis.M_par ** 2)),
+            "peak_frequency": float(s["peak_frequency"] or 0.0), "peak_width": float(s["peak_width"] or 0.0),
+            "mode1_ms": float(ms[0]), "mode2_ms": float(ms[1]) if len(ms) > 1 else 0.0,
+            "mode3_ms": float(ms[2]) if len(ms) > 2 else 0.0}
+
+
+def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi: float, noise: float,
+                  n_replicas: int, seed, network: SpringNetwork, engine: str = "auto", exact_reference: bool,
+                  burn_in: float | None = None):
+    """Replicas that look like the recording: same dt, frames, nodes, units and noise.
+
+    Parameters
+    ----------
+    arrays : TrackArrays
+        The recording (for dt, frame count, units, metadata).
+    direct : DirectFit
+        Gives kappa (time unit), l_a (length unit) and the localization noise.
+    spacing : float
+        The recording's lattice spacing, its length units (lengths are rescaled to it).
+    pi, noise : float
+        Model parameters to simulate.
+    n_replicas : int
+    seed : int or SeedSequence
+        Replica ``r`` uses ``SeedSequence(seed).spawn(n_replicas)[r]`` for the dynamics, and one more
+        spawned stream for the localization noise.
+    network : SpringNetwork
+        The network fitted, spacing 1.
+    exact_reference : bool
+        Whether to give the replicas' exact reference positions (as the recording had).
+    burn_in : float, optional
+        Model time simulated and dropped before the first frame (default ``2 / omega_1^2``).
+
+    Returns
+    -------
+    replicas : list of TrackArrays
+        In the lattice frame of the model (e_par = x), the recording's units.
+    info : dict
+        How they were simulated.
+    """
+    kappa = direct.physical["kappa"].value
+    l_a = direct.physical["l_a"].value
+    dt_model = arrays.dt * kappa
+    substeps = max(1, int(math.ceil(dt_model / MAX_SIM_DT - 1e-9)))
+    sim_dt = dt_model / substeps
+    t_len = arrays.positions.shape[0]
+    w1 = float(normal_modes(network).omega2[0])
+    burn = 2.0 / w1 if burn_in is None else burn_in
+    burn_frames = int(math.ceil(burn / dt_model))
+    n_steps = (t_len - 1 + burn_frames) * substeps
+    traj = simulate_ladder(network, pi=pi, noise=noise, dt=sim_dt, n_steps=n_steps, save_every=substeps,
+                           seed=np.random.SeedSequence(seed) if isinstance(seed, int) else seed,
+                           replicas=n_replicas, engine=engine)
+    ss = (seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)).spawn(n_replicas + 1)
+    noise_rng = np.random.default_rng(ss[-1])
+    # the position residual (noise plus a small model error) is used as the localization noise
+    sig_pos = direct.physical["sigma_pos"].value or 0.0
+    sig_th = direct.physical["sigma_theta"].value or 0.0
+    ref = np.asarray(network.positions) * spacing
+    meta = arrays.metadata.replace(producer="replica", source="simulation (replica of the recording)",
+                                   reference_positions=ref if exact_reference else None, parameters={}, summary={})
+    frames = np.arange(t_len)
+    replicas = []
+    for r in range(n_replicas):
+        u = traj.u[r, burn_frames:] * l_a           # model l_a -> recording units
+        th = traj.theta[r, burn_frames:]
+        pos = ref[None] + u
+        if sig_pos > 0:
+            pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
+        if sig_th > 0:
+            th = np.angle(np.exp(1j * (th + noise_rng.normal(0.0, sig_th, th.shape))))
+        th = np.where(th <= -np.pi, np.pi, th)
+        replicas.append(TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta))
+    info = {"dt_model": dt_model, "substeps": substeps, "sim_dt": sim_dt, "burn_in_frames": burn_frames,
+            "frames": t_len, "replicas": n_replicas, "sigma_pos": sig_pos, "sigma_theta": sig_th}
+    return replicas, info
+
+
+def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: dict):
+    """Direct estimates and observables of each replica (the very code applied to the data)."""
+    pis, ds, obs, mperp, mode_ms = [], [], [], [], []
+    for arrays in replicas:
+        fit = fit_direct(arrays, network=network, **fit_options)
+        pis.append(fit.Pi.value if fit.Pi else np.nan)
+        ds.append(fit.D.value if fit.D else np.nan)
+        an = analyze_arrays(arrays, modes=modes)
+        obs.append(_observable_vector(an))
+        mperp.append(np.asarray(an.M_perp))
+        mode_ms.append(an.mode_table.sort_values("index")["polarity_ms"].to_numpy())
+    return np.array(pis, float), np.array(ds, float), obs, mperp, mode_ms
+
+
+def _ks(a, b) -> float:
+    """Two-sample Kolmogorov-Smirnov distance."""
+    a, b = np.sort(a), np.sort(b)
+    grid = np.concatenate([a, b])
+    return float(np.max(np.abs(np.searchsorted(a, grid, side="right") / len(a)
+                               - np.searchsorted(b, grid, side="right") / len(b))))
+
+
+def _goodness_of_fit(data_obs: dict, rep_obs: list, data_mperp, rep_mperp) -> tuple[dict, dict]:
+    """Per-observable z-scores and a Monte-Carlo p-value of their sum of squares (leave-one-out)."""
+    names = [k for k in OBSERVABLES if k != "hist_M_perp"]
+    x = np.array([[o[k] for k in names] for o in rep_obs])           # (R, J)
+    d = np.array([data_obs[k] for k in names])
+    # histogram distance: KS of each sample against the pooled replicas (leave-one-out for replicas)
+    pooled = np.concatenate(rep_mperp)
+    ks_data = _ks(data_mperp, pooled)
+    ks_rep = np.array([_ks(rep_mperp[i], np.concatenate(rep_mperp[:i] + rep_mperp[i + 1:]))
+                       for i in range(len(rep_mperp))]) if len(rep_mperp) > 2 else np.zeros(len(rep_mperp))
+    x = np.column_stack([x, ks_rep])
+    d = np.append(d, ks_data)
+    names = names + ["hist_M_perp"]
+    mean = x.mean(0)
+    sd = x.std(0, ddof=1) if len(x) > 1 else np.zeros(len(names))
+    floor = 1e-12 * np.maximum(np.abs(mean), 1e-300)
+    sd_ok = np.where(sd > floor, sd, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        z = np.where(np.isfinite(sd_ok), (d - mean) / np.where(np.isfinite(sd_ok), sd_ok, 1.0), 0.0)
+    table = {n: {"data": float(d[j]), "model_mean": float(mean[j]), "model_sd": float(sd[j]), "z": float(z[j])}
+             for j, n in enumerate(names)}
+    table["hist_M_perp"]["note"] = "KS distance to the pooled replicas' M_perp values"
+    stat = float(np.sum(z ** 2))
+    r = len(x)
+    if r < 3:
+        return table, {"p_value": None, "statistic": stat, "model_describes_data": None,
+                       "verdict": "too few replicas for a goodness-of-fit test"}
+    rep_stats = []
+    for i in range(r):
+        rest = np.delete(x, i, axis=0)
+        m_, s_ = rest.mean(0), rest.std(0, ddof=1)
+        zz = np.where(s_ > floor, (x[i] - m_) / np.where(s_ > floor, s_, 1.0), 0.0)
+        rep_stats.append(float(np.sum(zz ** 2)))
+    p_mc = (1 + np.sum(np.array(rep_stats) >= stat)) / (r + 1)
+    # the Monte-Carlo p-value cannot go below 1/(R+1); the verdict uses the largest |z| against a
+    # Student t with R-1 degrees of freedom (the sd is estimated from R replicas; the data point is a
+    # new draw: factor sqrt(1 + 1/R)), Bonferroni over the observables
+    from scipy import stats as _stats
+
+    informative = [j for j in range(len(names)) if sd[j] > floor[j]]
+    zmax = max((abs(z[j]) for j in informative), default=0.0)
+    p = float(min(1.0, len(informative) * 2 * _stats.t.sf(zmax / math.sqrt(1 + 1.0 / r), r - 1))) if informative else 1.0
+    worst = sorted(table, key=lambda k: -abs(table[k]["z"]))[:3]
+    ok = p >= GOF_P_THRESHOLD
+    verdict = ("the model describes the data: its observables lie within the spread of the model's replicas "
+               f"(p = {p:.2f}, largest |z| = {zmax:.1f})" if ok else
+               f"THE MODEL DOES NOT DESCRIBE THE DATA (p = {p:.2g} < {GOF_P_THRESHOLD}); worst: "
+               + ", ".join(f"{k} (z = {table[k]['z']:+.1f})" for k in worst))
+    return table, {"p_value": p, "test": "largest |z| over the observables, Student t (R-1 dof), Bonferroni",
+                   "statistic_max_abs_z": float(zmax), "sum_z2": stat, "p_value_monte_carlo": float(p_mc),
+                   "model_describes_data": bool(ok), "verdict": verdict, "replica_statistics": rep_stats}
+
+
+def check_budget(budget: int) -> int:
+    """The one check of a simulation budget: 0 (direct estimate only) or at least 3 replicas.
+
+    Examples
+    --------
+    >>> check_budget(16)
+    16
+    """
+    if not isinstance(budget, (int, np.integer)) or budget < 0 or budget in (1, 2):
+        raise ParameterError(f"the simulation budget (--budget) must be 0 or at least 3 replicas, got {budget}")
+    return int(budget)
+
+
+def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwork, spacing: float,
+                 budget: int = 16, seed: int = 0, engine: str = "auto",
+                 fit_options: dict | None = None) -> IndirectFit:
+    """Refine the direct estimate through the simulator; bootstrap intervals; goodness of fit.
+
+    Parameters
+    ----------
+    arrays : TrackArrays
+        The recording.
+    direct : DirectFit
+        Its direct estimate (:func:`~modelfit.fit.direct.fit_direct`).
+    network : SpringNetwork
+        The network fitted (spacing 1).
+    spacing : float
+        The recording's lattice spacing (its length units).
+    budget : int
+        Number of simulated replicas (each as long as the recording); ``0`` skips step 2 and
+        returns the direct estimate with its jackknife intervals (see :func:`check_budget`).
+    seed : int
+        Seed of the replicas.
+    engine : {"auto", "numba", "numpy"}
+        Simulator engine.
+    fit_options : dict, optional
+        Options of the direct fit (applied to data and replicas alike).
+
+    Returns
+    -------
+    IndirectFit
+    """
+    t0 = _time.perf_counter()
+    fit_options = dict(fit_options or {})
+    budget = check_budget(budget)
+    if budget == 0:
+        return IndirectFit(direct.Pi, direct.D, direct, seconds=_time.perf_counter() - t0,
+                           goodness_of_fit={"verdict": "not tested (no simulation budget)", "p_value": None,
+                                            "model_describes_data": None})
+    if not (direct.Pi and direct.D and direct.physical["kappa"] and direct.physical["l_a"]):
+        reason = "not refined through the simulator: " + (direct.Pi.reason or direct.D.reason or
+                                                          "the direct estimate is not identifiable")
+        return IndirectFit(direct.Pi, direct.D, direct, seconds=_time.perf_counter() - t0,
+                           goodness_of_fit={"verdict": reason, "p_value": None, "model_describes_data": None})
+    if "kappa_perp_factor" in direct.physical:
+        direct.diagnostics.setdefault("warnings", []).append(
+            "the replicas of step 2 use the ideal ladder (transverse stiffness factor 1), not the fitted factor")
+    pi0, d0 = direct.Pi.value, direct.D.value
+    replicas, sim_info = simulate_like(arrays, direct, spacing=spacing, pi=pi0, noise=d0, n_replicas=budget,
+                                       seed=seed, network=network, engine=engine,
+                                       exact_reference=arrays.metadata.reference_positions is not None)
+    modes = normal_modes(network)
+    pis, ds, rep_obs, rep_mperp, rep_modes = replica_statistics(replicas, network=network, modes=modes,
+                                                                fit_options=fit_options)
+    ok = np.isfinite(pis) & np.isfinite(ds) & (pis > 0) & (ds > 0)
+    n_ok = int(ok.sum())
+    an = analyze_arrays(arrays, modes=modes)
+    data_obs = _observable_vector(an)
+    obs_table, gof = _goodness_of_fit(data_obs, rep_obs, np.asarray(an.M_perp), rep_mperp)
+    out = {}
+    bias = {}
+    for name, val0, reps in (("Pi", pi0, pis), ("D", d0, ds)):
+        logs = np.log(reps[ok]) if n_ok else np.array([])
+        if n_ok < 3:
+            out[name] = Estimate(val0, getattr(direct, name).interval, getattr(direct, name).se, True,
+                                 f"only {n_ok} replicas could be fitted: interval from the direct fit")
+            continue
+        b = float(logs.mean() - math.log(val0))
+        sd = float(logs.std(ddof=1))
+        # the bias correction is applied only when it is resolved (|b| > 2 standard errors)
+        b_used = b if abs(b) > 2 * sd / math.sqrt(n_ok) else 0.0
+        centre = math.exp(math.log(val0) - b_used)
+        bias[name] = {"log_bias": b, "applied": b_used != 0.0, "se": sd / math.sqrt(n_ok)}
+        # the bias correction carries its own Monte-Carlo error: widen by it
+        sd_tot = math.sqrt(sd ** 2 * (1 + 1.0 / n_ok))
+        out[name] = Estimate(centre, (centre * math.exp(-Z95 * sd_tot), centre * math.exp(Z95 * sd_tot)),
+                             centre * sd_tot, True, "")
+    res = IndirectFit(out["Pi"], out["D"], direct, bias, obs_table, gof, budget, _time.perf_counter() - t0,
+                      sim_info, {"Pi": pis, "D": ds, "observables": rep_obs, "M_perp": rep_mperp,
+                                 "mode_ms": rep_modes, "data_analysis": an})
+    return res

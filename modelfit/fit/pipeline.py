@@ -1,0 +1,177 @@
+"""Fit ``Pi`` and ``D`` to a tracked recording: direct estimate, then through the simulator; FIT.json.
+
+:func:`fit_tracks` puts the table on its frame grid and fits its lattice frame once, runs
+:func:`modelfit.fit.direct.fit_direct` (step 1, equations of motion) and
+:func:`modelfit.fit.indirect.indirect_fit` (step 2, simulator: bias correction, parametric
+bootstrap, goodness of fit), and :func:`fit_document` assembles the FIT.json document. The structure
+fitted is the one the table's metadata names. Identifiability (step 3) is carried by
+:class:`~modelfit.fit.estimate.Estimate`: a parameter the data cannot determine has ``value None``
+(JSON ``null``), ``identifiable false``, an unbounded interval (upper bound ``null`` = infinity) and
+the reason, never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+
+import pandas as pd
+
+from hexbug_tracking.arrays import tracks_to_arrays
+from hexbug_tracking.io.files import to_json, write_json
+from hexbug_tracking.io.metadata import Structure
+from hexbug_tracking.lattice import normal_modes
+
+from .direct import DirectFit, fit_direct
+from .estimate import Estimate
+from .indirect import IndirectFit, check_budget, indirect_fit
+
+__all__ = ["FitResult", "fit_tracks", "fit_document", "format_fit", "write_fit_json"]
+
+
+@dataclass
+class FitResult:
+    """Both steps of the fit, the structure fitted and the cost.
+
+    Attributes
+    ----------
+    direct : DirectFit
+    indirect : IndirectFit
+    structure : Structure
+        What was fitted (W, L, prestretch), from the table's metadata.
+    omega1_squared : float
+        Lowest eigenvalue of the fitted network's dynamical matrix (units of k).
+    seconds : float
+    units : {"px", "model"}
+    """
+
+    direct: DirectFit
+    indirect: IndirectFit
+    structure: Structure
+    omega1_squared: float
+    seconds: float
+    units: str
+
+    @property
+    def Pi(self) -> Estimate:
+        return self.indirect.Pi
+
+    @property
+    def D(self) -> Estimate:
+        return self.indirect.D
+
+
+def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate_stiffness: bool = False,
+               noise_correction: str = "auto", engine: str = "auto") -> FitResult:
+    """Fit the model to a tracks table (pixels and seconds, or model units).
+
+    Parameters
+    ----------
+    table : DataFrame
+        Tracks table (a plain one with only the tracks columns is fine: the frame rate comes from
+        ``time``); its metadata names the structure (W, L, prestretch) that is fitted.
+    budget : int
+        Simulated replicas for step 2 (0: direct estimate only; else at least 3).
+    seed : int
+        Seed of the replicas.
+    separate_stiffness : bool
+        Separate longitudinal / transverse stiffness rates in the direct fit.
+    noise_correction : {"auto", "on", "off"}
+        Localization-noise correction of the angular statistics.
+    engine : str
+        Simulator engine.
+
+    Returns
+    -------
+    FitResult
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> truth = read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet")
+    >>> result = fit_tracks(truth[truth["frame"] < 600], budget=0)
+    >>> round(result.Pi.value, 3), round(result.D.value, 4)
+    (0.053, 0.0099)
+    """
+    t0 = _time.perf_counter()
+    budget = check_budget(budget)
+    arrays = tracks_to_arrays(table)
+    structure = arrays.metadata.structure
+    network = structure.network()
+    frame = arrays.lattice_frame()
+    options = {"separate_stiffness": separate_stiffness, "noise_correction": noise_correction}
+    direct = fit_direct(arrays, network=network, frame=frame, **options)
+    indirect = indirect_fit(arrays, direct, network=network, spacing=frame.spacing, budget=budget, seed=seed,
+                            engine=engine, fit_options=options)
+    omega1_squared = float(normal_modes(network, k=1).omega2[0])
+    return FitResult(direct, indirect, structure, omega1_squared, _time.perf_counter() - t0, arrays.metadata.units)
+
+
+def _interval(e: Estimate):
+    hi = e.interval[1]
+    return [float(e.interval[0]), None if not math.isfinite(hi) else float(hi)]
+
+
+def fit_document(result: FitResult) -> dict:
+    """The FIT.json document (a dict with no NaN)."""
+    d, ind = result.direct, result.indirect
+    w1 = result.omega1_squared
+    pi, dd = ind.Pi, ind.D
+    pi_c = 2 * (w1 + dd.value) if dd.value is not None else None
+    doc = {
+        "Pi": pi.value, "D": dd.value,
+        "Pi_interval": _interval(pi), "D_interval": _interval(dd),
+        "Pi_identifiable": pi.identifiable, "D_identifiable": dd.identifiable,
+        "Pi_reason": pi.reason, "D_reason": dd.reason,
+        "interval_level": 0.95,
+        "interval_method": ("parametric bootstrap through the simulator (normal in log)" if ind.n_simulations
+                            else "delete-a-block jackknife of the direct estimate"),
+        "direct": {"Pi": d.Pi.to_dict(), "D": d.D.to_dict()},
+        "physical": {k: v.to_dict() for k, v in d.physical.items()},
+        "units": {**d.units, "D_r": f"rad^2 per {d.units.get('time', 's')}"},
+        "ladder": {**result.structure.to_dict(), "omega1_squared": w1},
+        "theory": {"Pi_c": pi_c, "Pi_over_Pi_c": (pi.value / pi_c) if (pi_c and pi.value) else None,
+                   "onset_angular_frequency_model": math.sqrt(w1 * dd.value) if dd.value else None,
+                   "onset_frequency": (math.sqrt(w1 * dd.value) * d.physical["kappa"].value / (2 * math.pi)
+                                       if dd.value and d.physical["kappa"] else None),
+                   "onset_frequency_unit": f"cycles per {d.units.get('time', 's')}",
+                   "note": "Pi_c = 2 (omega_1^2 + D), onset Omega = omega_1 sqrt(D) (coarse-grained model, model units)"},
+        "goodness_of_fit": {k: v for k, v in ind.goodness_of_fit.items() if k != "replica_statistics"},
+        "observables": ind.observables,
+        "bias_correction": ind.bias,
+        "method": {"step1": "direct: output-error fit of the position equation in the normal-mode basis (exact "
+                            "per-mode response to the measured polarities, first-order hold) + regression of the "
+                            "angular increments on the drift predicted from the state at t, with localization-noise "
+                            "(lag-1 autocovariance) and sampling-interval corrections; delete-a-block jackknife",
+                   "step2": "indirect inference: one bias-correction step from replicas simulated at the direct "
+                            "estimate with the recording's sampling, length, nodes and noise; parametric bootstrap; "
+                            "Monte-Carlo goodness of fit of the observables",
+                   "separate_stiffness": "kappa_perp_factor" in d.physical},
+        "cost": {"seconds_total": result.seconds, "seconds_direct": d.seconds, "seconds_simulator": ind.seconds,
+                 "n_simulations": ind.n_simulations, "simulation": ind.simulation},
+        "diagnostics": d.diagnostics,
+    }
+    return to_json(doc)
+
+
+def format_fit(result: FitResult) -> str:
+    """A few lines for the screen."""
+    d, ind = result.direct, result.indirect
+    lines = [f"Pi = {ind.Pi}", f"D  = {ind.D}"]
+    phys = "  ".join(f"{k} = {v.value:.4g} {v.unit}".rstrip() if v else f"{k}: not identifiable"
+                     for k, v in d.physical.items() if k in ("v0", "kappa", "l_a", "D_r", "kappa_perp_factor"))
+    lines.append("physical: " + phys)
+    lines.append(f"direct estimate: Pi = {d.Pi}; D = {d.D}")
+    gof = ind.goodness_of_fit.get("verdict")
+    if gof:
+        lines.append("goodness of fit: " + gof)
+    for w in d.diagnostics.get("warnings", []):
+        lines.append("warning: " + w)
+    lines.append(f"cost: {result.seconds:.1f} s, {ind.n_simulations} simulations")
+    return "\n".join(lines)
+
+
+def write_fit_json(result: FitResult, path) -> None:
+    """Write FIT.json atomically (no NaN in it)."""
+    write_json(path, fit_document(result))

@@ -1,0 +1,270 @@
+"""The models a sweep can run: what one task simulates and how it reduces the run to observables.
+
+Each task function has the signature ``task(point, *, seed, run, output) -> dict`` (see
+:class:`modelfit.sweeps.registry.ModelSpec`) and returns ``{"observables": {...}, "curves": {...}}``; the
+curves are small (spectra, densities, mode powers, thinned time series), whole trajectories stay
+on the worker. Reductions use the very code that analyses experiments
+(:mod:`hexbug_tracking.observables`, :mod:`hexbug_tracking.spectrum`).
+
+Bundled models (registered in :data:`modelfit.sweeps.registry.MODELS`):
+
+``ladder``
+    The active ladder, ``eq:N_harmonic_approx`` (:func:`modelfit.model.simulate.simulate_ladder`).
+    Structure ``width``, ``length``, ``prestretch``; grid ``Pi`` | ``Pi_over_omega2`` |
+    ``Pi_minus_Pic``, ``D`` and optionally ``N``: a size series at the aspect ratio and physical
+    size of the structure (``W = sqrt(N W0 / L0)``, ``L = N / W``), every spring stiffness
+    rescaled by ``omega_1^2(W0, L0) / omega_1^2(W, L)`` so that the lowest mode keeps its energy
+    (as in the paper's Fig. 3e-f).
+``rail``
+    The particle on a rail, ``eq:SP_rail_noise`` (:func:`modelfit.model.rail.simulate_rail`), structure
+    ``omega2`` (= omega_1^2); polarization ``m = cos(theta)``.
+``cg_mode``
+    The deterministic coarse-grained lowest mode, ``eq:toy_model_1mode``
+    (:func:`modelfit.model.rail.coarse_mode_limit_cycle` for the limit cycle amplitude and frequency,
+    :func:`modelfit.model.rail.integrate_coarse_mode` for the time series and spectrum); needs D > 0.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from hexbug_tracking.errors import ParameterError
+from hexbug_tracking.geometry import polarity_components
+from hexbug_tracking.lattice import Ladder, normal_modes
+from hexbug_tracking.observables import mode_projections, polarizations
+from hexbug_tracking.spectrum import find_peak, regime_label, welch_psd
+
+from ..model.rail import coarse_mode_limit_cycle, integrate_coarse_mode, simulate_rail
+from ..model.simulate import simulate_ladder
+
+__all__ = ["ladder_task", "rail_task", "cg_mode_task", "resolve_ladder", "resolve_rail", "resolve_cg_mode",
+           "ladder_omega2", "spectrum_observables"]
+
+
+# ----------------------------------------------------------------------------- shared reductions
+def _none_to_nan(value):
+    return float("nan") if value is None else float(value)
+
+
+def spectrum_observables(x, *, sample_dt: float, segment: float = 0.0, prefix: str = "") -> tuple[dict, dict]:
+    """Welch spectrum of a series and its largest peak (:mod:`hexbug_tracking.spectrum`).
+
+    Parameters
+    ----------
+    x : (T,) float array
+        Gap-free series sampled every ``sample_dt`` model time units.
+    sample_dt : float
+    segment : float
+        Welch segment length in model time units (0: the default of :func:`welch_psd`).
+    prefix : str
+        Prefix of the observable names.
+
+    Returns
+    -------
+    observables : dict
+        ``peak_frequency`` (cycles per model time unit, NaN without a peak), ``peak_width``
+        (Gaussian sigma), ``peak_prominence``, ``psd_resolution``.
+    curve : dict
+        ``frequency`` (F,), ``psd`` (F,).
+    """
+    nperseg = None if not segment else min(len(x), max(8, int(round(segment / sample_dt))))
+    psd = welch_psd(np.asarray(x, dtype=float), fs=1.0 / sample_dt, nperseg=nperseg)
+    peak = find_peak(psd.frequency, psd.psd)
+    obs = {f"{prefix}peak_frequency": _none_to_nan(peak.frequency), f"{prefix}peak_width": _none_to_nan(peak.width),
+           f"{prefix}peak_prominence": _none_to_nan(peak.prominence), f"{prefix}psd_resolution": psd.resolution}
+    return obs, {"frequency": psd.frequency, "psd": psd.psd}
+
+
+def _truncate(spec: dict, fmax: float) -> dict:
+    """The spectrum up to ``fmax`` (all of it when ``fmax`` is 0)."""
+    if not fmax:
+        return spec
+    keep = spec["frequency"] <= fmax
+    return {k: np.asarray(v)[keep] for k, v in spec.items()}
+
+
+def _steps(run) -> tuple[int, int]:
+    dt = run["dt"]
+    n_transient = int(round(run["transient"] / dt))
+    n_total = n_transient + int(round(run["duration"] / dt))
+    return n_transient, n_total
+
+
+def _pi_from(point, omega2, *, name):
+    keys = [k for k in ("Pi", "Pi_over_omega2", "Pi_minus_Pic") if k in point]
+    if len(keys) != 1:
+        raise ParameterError(f"give exactly one of Pi, Pi_over_omega2, Pi_minus_Pic for the {name} model")
+    d = point["D"]
+    if "Pi" in point:
+        pi = point["Pi"]
+    elif "Pi_over_omega2" in point:
+        pi = point["Pi_over_omega2"] * omega2
+    else:
+        pi = 2.0 * (omega2 + d) + point["Pi_minus_Pic"] * omega2
+    if pi < 0:
+        raise ParameterError(f"the activity Pi = {pi:g} is negative")
+    return float(pi)
+
+
+# ----------------------------------------------------------------------------- ladder
+@lru_cache(maxsize=64)
+def ladder_omega2(width: int, length: int, prestretch: float) -> float:
+    """omega_1^2 (units of k) of ``Ladder(width, length, prestretch)`` with unit stiffness."""
+    return float(normal_modes(Ladder(width, length, prestretch), k=1).omega2[0])
+
+
+def resolve_ladder(point: dict) -> dict:
+    """Full parameters of a ladder grid point: W, L, N, stiffness, omega_1^2, Pi, Pi_c (see module doc)."""
+    w0, l0, alpha = int(point["width"]), int(point["length"]), float(point["prestretch"])
+    if alpha <= 1:
+        raise ParameterError(f"structure.prestretch must be > 1 for a gapped ladder, got {alpha}")
+    omega2 = ladder_omega2(w0, l0, alpha)
+    width, length, stiffness = w0, l0, 1.0
+    if "N" in point:
+        n = int(point["N"])
+        width = int(round(np.sqrt(n * w0 / l0)))
+        if width < 1 or width * width * l0 != n * w0:
+            raise ParameterError(f"N = {n} is not a {w0} x {l0} ladder scaled at fixed aspect ratio "
+                                 f"(needs N = {l0 // np.gcd(w0, l0)} * {w0 // np.gcd(w0, l0)} * s^2 nodes)")
+        length = n // width
+        stiffness = omega2 / ladder_omega2(width, length, alpha)
+    pi = _pi_from(point, omega2, name="ladder")
+    d = float(point["D"])
+    return {"width": width, "length": length, "N": width * length, "prestretch": alpha, "stiffness": stiffness,
+            "omega2": omega2, "Pi": pi, "Pi_over_omega2": pi / omega2, "D": d, "Pi_c": 2.0 * (omega2 + d)}
+
+
+def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
+    """Simulate one active ladder (``eq:N_harmonic_approx``) and reduce it to observables.
+
+    Observables: ``rms_M_perp``, ``rms_M_par``, ``mean_M_perp``, ``mean_abs_M_perp``,
+    ``a1_ms`` (``<a_1^2>`` of the polarity on the lowest mode), the spectral peak of ``M_perp``,
+    ``regime`` and ``n_reversals``. Curves: ``spectrum`` (of ``M_perp``), ``modes`` (index,
+    omega2, kind, polarity_ms) if ``output.modes``, ``timeseries`` (t, M_par, M_perp) if asked.
+    """
+    network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"])
+    n_transient, n_total = _steps(run)
+    n_total = -(-n_total // run["save_every"]) * run["save_every"]  # whole saved samples
+    traj = simulate_ladder(network, pi=point["Pi"], noise=point["D"], dt=run["dt"], n_steps=n_total,
+                           save_every=run["save_every"], seed=seed, integrator=run["integrator"],
+                           engine=run["engine"])
+    keep = np.arange(len(traj.t)) * run["save_every"] >= n_transient
+    t, theta = traj.t[keep], traj.theta[keep]
+    comp = polarity_components(theta, np.array([1.0, 0.0]), np.array([0.0, 1.0]))  # (T, N, 2): model frame
+    m_par, m_perp = polarizations(theta)
+    n = network.n_nodes
+    sample_dt = run["dt"] * run["save_every"]
+    obs = {"rms_M_perp": float(np.sqrt(np.mean(m_perp ** 2))), "rms_M_par": float(np.sqrt(np.mean(m_par ** 2))),
+           "mean_M_perp": float(np.mean(m_perp)), "mean_abs_M_perp": float(np.mean(np.abs(m_perp))),
+           "random_level": 1.0 / np.sqrt(2 * n), "n_samples": int(len(t))}
+    curves = {}
+    modes = normal_modes(network)
+    power = np.mean(mode_projections(comp, modes.vectors) ** 2, axis=0)
+    obs["a1_ms"] = float(power[0])
+    if output["modes"]:
+        curves["modes"] = {"index": np.arange(1, len(power) + 1), "omega2": modes.omega2 * point["stiffness"],
+                           "kind": modes.kind.astype(str), "polarity_ms": power}
+    spec_obs, spec = spectrum_observables(m_perp, sample_dt=sample_dt, segment=output["segment"])
+    obs.update(spec_obs)
+    if output["spectrum"]:
+        curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
+    peak = find_peak(spec["frequency"], spec["psd"])
+    increments = np.angle(np.exp(1j * np.diff(theta, axis=0)))
+    regime = regime_label(m_perp, n_nodes=n, peak=peak, angular_increments=increments)
+    obs.update({"regime": regime["regime"], "n_reversals": regime["n_reversals"], "ordered": regime["ordered"]})
+    if output["timeseries"]:
+        every = output["timeseries_every"]
+        curves["timeseries"] = {"t": t[::every], "M_par": m_par[::every], "M_perp": m_perp[::every]}
+    if output["trajectory"]:
+        every = output["timeseries_every"]
+        curves["trajectory"] = {"t": np.repeat(t[::every], n), "node": np.tile(np.arange(n), len(t[::every])),
+                                "ux": traj.u[keep][::every, :, 0].ravel(), "uy": traj.u[keep][::every, :, 1].ravel(),
+                                "theta": theta[::every].ravel()}
+    return {"observables": obs, "curves": curves}
+
+
+# ----------------------------------------------------------------------------- rail
+def resolve_rail(point: dict) -> dict:
+    """Full parameters of a rail grid point: omega2, Pi, Pi_over_omega2, D, Pi_c = omega_1^2."""
+    omega2 = float(point["omega2"])
+    if "Pi_minus_Pic" in point:
+        raise ParameterError("grid.Pi_minus_Pic is the coarse-grained distance to threshold; for the rail model "
+                             "give Pi or Pi_over_omega2")
+    pi = _pi_from(point, omega2, name="rail")
+    return {"omega2": omega2, "Pi": pi, "Pi_over_omega2": pi / omega2, "D": float(point["D"]), "Pi_c": omega2}
+
+
+def rail_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
+    """Simulate the particle on a rail (``eq:SP_rail_noise``) and reduce it.
+
+    Observables: ``rms_m`` (``sqrt(<m^2>)``, ``m = cos theta``), ``mean_m``, ``mean_abs_m``, the
+    spectral peak of ``m``. Curves: ``spectrum`` (of ``m``), ``density`` (theta in (-pi, pi],
+    probability density per radian) if ``output.density``, ``timeseries`` (t, u, theta, m).
+    """
+    n_transient, n_total = _steps(run)
+    traj = simulate_rail(point["Pi"], point["D"], omega1_sq=point["omega2"], dt=run["dt"], steps=n_total,
+                         save_every=run["save_every"], seed=seed, scheme=run["integrator"], engine=run["engine"])
+    keep = np.arange(len(traj.t)) * run["save_every"] >= n_transient
+    t, u, theta = traj.t[keep], traj.x[keep], traj.theta[keep]
+    m = np.cos(theta)
+    sample_dt = run["dt"] * run["save_every"]
+    obs = {"rms_m": float(np.sqrt(np.mean(m ** 2))), "mean_m": float(np.mean(m)),
+           "mean_abs_m": float(np.mean(np.abs(m))), "n_samples": int(len(t))}
+    spec_obs, spec = spectrum_observables(m, sample_dt=sample_dt, segment=output["segment"])
+    obs.update(spec_obs)
+    curves = {}
+    if output["spectrum"]:
+        curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
+    if output["density"]:
+        wrapped = np.angle(np.exp(1j * theta))
+        counts, edges = np.histogram(wrapped, bins=output["density_bins"], range=(-np.pi, np.pi))
+        curves["density"] = {"theta": 0.5 * (edges[1:] + edges[:-1]),
+                             "density": counts / (counts.sum() * np.diff(edges))}
+    if output["timeseries"]:
+        every = output["timeseries_every"]
+        curves["timeseries"] = {"t": t[::every], "u": u[::every], "theta": theta[::every], "m": m[::every]}
+    return {"observables": obs, "curves": curves}
+
+
+# ----------------------------------------------------------------------------- coarse-grained mode
+def resolve_cg_mode(point: dict) -> dict:
+    """Full parameters of a coarse-grained grid point: omega2, Pi, D > 0, Pi_c = 2 (omega_1^2 + D), epsilon."""
+    omega2 = float(point["omega2"])
+    d = float(point["D"])
+    if d <= 0:
+        raise ParameterError("the coarse-grained mode needs D > 0 (at D = 0 every balanced state is a fixed point)")
+    pi = _pi_from(point, omega2, name="cg_mode")
+    pi_c = 2.0 * (omega2 + d)
+    return {"omega2": omega2, "Pi": pi, "Pi_over_omega2": pi / omega2, "D": d, "Pi_c": pi_c,
+            "distance": (pi - pi_c) / omega2}
+
+
+def cg_mode_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
+    """The coarse-grained lowest mode (``eq:toy_model_1mode``): limit cycle amplitude and frequency.
+
+    Observables: ``amplitude`` (half peak-to-peak of ``m`` on the limit cycle), ``omega_osc``
+    (angular frequency from zero crossings), ``drift`` (from
+    :func:`modelfit.model.rail.coarse_mode_limit_cycle`, which chooses its own duration). If
+    ``output.spectrum`` or ``output.timeseries``, a run of ``run.transient + run.duration`` with
+    step ``run.dt`` gives the spectrum of ``m`` (and its peak) and the time series (t, u, m).
+    The model is deterministic: ``seed`` is unused.
+    """
+    cycle = coarse_mode_limit_cycle(point["Pi"], point["D"], omega1_sq=point["omega2"], engine=run["engine"])
+    obs = {"amplitude": cycle.amplitude, "omega_osc": cycle.frequency, "drift": cycle.drift}
+    curves = {}
+    if output["spectrum"] or output["timeseries"]:
+        n_transient, n_total = _steps(run)
+        traj = integrate_coarse_mode(point["Pi"], point["D"], omega1_sq=point["omega2"], t_max=n_total * run["dt"],
+                                     dt=run["dt"], save_every=run["save_every"], engine=run["engine"])
+        keep = np.arange(len(traj.t)) * run["save_every"] >= n_transient
+        t, u, m = traj.t[keep], traj.u[keep], traj.m[keep]
+        if output["spectrum"]:
+            spec_obs, spec = spectrum_observables(m, sample_dt=run["dt"] * run["save_every"], segment=output["segment"])
+            obs.update(spec_obs)
+            curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
+        if output["timeseries"]:
+            every = output["timeseries_every"]
+            curves["timeseries"] = {"t": t[::every], "u": u[::every], "m": m[::every]}
+    return {"observables": obs, "curves": curves}
