@@ -79,6 +79,13 @@ class Analysis:
     peak : PeakResult
     summary : dict
         JSON-ready numbers (no NaN): see :func:`analyze_tracks`.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> analysis = analyze_tracks(read_tracks(sample_data_dir() / "sample_tracks.parquet"))
+    >>> len(analysis.M_perp), analysis.mode_table.shape[0], analysis.frame.spacing > 59
+    (998, 48, True)
     """
 
     frames: np.ndarray

@@ -89,6 +89,14 @@ def annotate_video(source, tracks: pd.DataFrame, out, *, progress: bool = True, 
     Returns
     -------
     Path
+
+    Examples
+    --------
+    >>> from hexbug_tracking import sample_data_dir, track_video
+    >>> video = sample_data_dir() / "sample_scene" / "video.mp4"
+    >>> tracks = track_video(video, width=2, length=12, last=4, progress=False)
+    >>> annotate_video(video, tracks, "check", progress=False).name, len(list(Path("check").glob("*.png")))
+    ('check', 5)
     """
     out = Path(out)
     tracks = as_tracks(tracks)

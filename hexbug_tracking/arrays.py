@@ -39,6 +39,13 @@ class TrackArrays:
     present : (T,) bool array
         Whether the table has rows for that frame.
     metadata : Metadata
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> arrays = tracks_to_arrays(read_tracks(sample_data_dir() / "sample_tracks.parquet"))
+    >>> arrays.positions.shape, arrays.dt, round(arrays.lattice_frame().rotation_deg, 1)
+    ((1000, 24, 2), 0.05, 4.0)
     """
 
     frames: np.ndarray

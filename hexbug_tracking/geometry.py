@@ -49,6 +49,12 @@ class LatticeFrame:
         Rms distance of the fitted positions from the ideal lattice, in lattice spacings.
     n_fitted : int
         Number of nodes that took part in the fit.
+
+    Examples
+    --------
+    >>> frame = lattice_frame([[0.0, 0.0], [0.0, 2.0]], (1, 2))
+    >>> frame.rotation_deg, frame.spacing, frame.rotate([0.0, 2.0]).round(12).tolist()
+    (90.0, 2.0, [2.0, 0.0])
     """
 
     origin: np.ndarray
@@ -106,6 +112,14 @@ def lattice_frame(positions, shape, *, reference=None) -> LatticeFrame:
     ------
     LatticeError
         Wrong number of nodes, fewer than two nodes seen, or positions that are not a W x L lattice.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> sites = np.array([[10.0 * c, 10.0 * r] for r in range(2) for c in range(3)]) + [5.0, 7.0]
+    >>> frame = lattice_frame(sites, (2, 3))
+    >>> frame.spacing, frame.origin.tolist(), frame.rotation_deg
+    (10.0, [5.0, 7.0], 0.0)
     """
     width, length = int(shape[0]), int(shape[1])
     n = width * length

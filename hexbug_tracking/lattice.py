@@ -71,6 +71,14 @@ class SpringNetwork:
         Lattice spacing (same unit as ``positions``), when the network is a lattice.
     prestretch : float
         ``alpha = l_eq / l0`` of the stretched bonds, when meaningful.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> chain = SpringNetwork(positions=[[0.0, 0.0], [1.0, 0.0]], bonds=[[2, 0], [0, 1], [1, 3]],
+    ...                       rest_lengths=[0.8, 0.8, 0.8], stiffness=[1.0, 1.0, 1.0], anchors=[[-1.0, 0.0], [2.0, 0.0]])
+    >>> chain.n_nodes, bool(np.allclose(chain.residual_forces(), 0))
+    (2, True)
     """
 
     positions: np.ndarray
@@ -186,6 +194,12 @@ def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, s
     SpringNetwork
         Nodes in row-major order (node = row * L + col); row 0 is the top row (smallest y) and
         column 0 the left column (smallest x).
+
+    Examples
+    --------
+    >>> ladder = Ladder(2, 12)
+    >>> ladder.n_nodes, ladder.shape, len(ladder.bonds)
+    (24, (2, 12), 38)
     """
     width, length = int(width), int(length)
     if width < 1 or length < 1:
@@ -228,6 +242,12 @@ def dynamical_matrix(network: SpringNetwork) -> sp.csr_matrix:
     scipy.sparse.csr_matrix
         Symmetric positive semi-definite for a stretched network; index ``2 i`` is ``x`` of node
         ``i`` and ``2 i + 1`` its ``y``.
+
+    Examples
+    --------
+    >>> m = dynamical_matrix(Ladder(2, 12))
+    >>> m.shape, bool(abs(m - m.T).max() == 0)
+    ((48, 48), True)
     """
     n = network.n_nodes
     e = network.bond_directions
@@ -271,6 +291,12 @@ class NormalModes:
         in phase); 0 otherwise.
     n_zero_modes : int
         Number of modes with ``omega^2 < ZERO_MODE_TOL`` (floppy modes).
+
+    Examples
+    --------
+    >>> modes = normal_modes(Ladder(2, 12))
+    >>> len(modes), str(modes.kind[0]), int(modes.harmonic[0]), int(modes.branch[0])
+    (48, 'transverse', 1, 0)
     """
 
     omega2: np.ndarray
@@ -376,6 +402,12 @@ def normal_modes(network: SpringNetwork, k: int | None = None, *, method: str = 
     -------
     NormalModes
         Warns with :class:`FloppyModeWarning` when there are zero modes (``result.is_floppy``).
+
+    Examples
+    --------
+    >>> modes = normal_modes(Ladder(2, 12))
+    >>> round(float(modes.omega2[0]), 6), str(modes.kind[0])
+    (0.012713, 'transverse')
     """
     matrix = dynamical_matrix(network)
     n_dof = matrix.shape[0]

@@ -48,7 +48,7 @@ def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fracti
     >>> import numpy as np
     >>> m_par, m_perp = polarizations(np.array([[0.0, np.pi / 2], [np.pi / 2, np.nan]]))
     >>> m_par.round(12).tolist(), m_perp.tolist()
-    [[0.5, 0.0], [0.5, 1.0]]
+    ([0.5, 0.0], [0.5, 1.0])
     """
     comp = polarity_components(theta, np.asarray(e_par, float), np.asarray(e_perp, float))
     seen = np.isfinite(comp).all(axis=-1)
@@ -80,6 +80,17 @@ def mode_projections(field_, vectors) -> np.ndarray:
     (T, K) float array
         For unit polarities and all K = 2N modes, ``sum_k a_k^2 = 1`` (Parseval); for random
         independent polarities ``<a_k^2> = 1/(2N)`` (equipartition).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hexbug_tracking import Ladder, normal_modes
+    >>> modes = normal_modes(Ladder(2, 12))
+    >>> field = np.zeros((1, 24, 2))
+    >>> field[0, :, 1] = 1.0  # every polarity across the ladder
+    >>> a = mode_projections(field, modes.vectors)
+    >>> round(float((a ** 2).sum()), 12), int(np.argmax(a[0] ** 2)) + 1  # Parseval; mostly mode 1
+    (1.0, 1)
     """
     flat = mode_vector_field(field_)
     n = flat.shape[1] // 2

@@ -44,6 +44,14 @@ def plot_polarizations(time, M_par, M_perp, *, n_nodes: int, time_unit: str = "s
     Returns
     -------
     matplotlib Axes
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.linspace(0, 10, 200)
+    >>> ax = plot_polarizations(t, 0.1 * np.cos(t), 0.5 * np.sin(t), n_nodes=24)
+    >>> ax.get_xlabel()
+    'time (s)'
     """
     ax = axes_or_new(ax)
     band = 1 / np.sqrt(n_nodes)
@@ -81,6 +89,14 @@ def plot_mode_projections(mean_square, kind, *, n_nodes: int, ax=None, label: st
     Returns
     -------
     matplotlib Axes
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> kinds = np.array(["transverse"] * 24 + ["longitudinal"] * 24)
+    >>> ax = plot_mode_projections(np.full(48, 1 / 48), kinds, n_nodes=24)
+    >>> ax.get_yscale(), len(ax.collections[-1].get_offsets())
+    ('log', 48)
     """
     ax = axes_or_new(ax)
     ms = np.asarray(mean_square, dtype=float)
@@ -122,6 +138,14 @@ def plot_psd(frequency, psd, *, peak=None, frequency_unit: str = "Hz", ax=None):
     Returns
     -------
     matplotlib Axes
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = np.linspace(0, 5, 100)
+    >>> ax = plot_psd(f, np.exp(-(f - 1) ** 2), frequency_unit="Hz")
+    >>> ax.get_xlabel()
+    'frequency (Hz)'
     """
     ax = axes_or_new(ax)
     f, p = np.asarray(frequency), np.asarray(psd)
@@ -154,6 +178,13 @@ def plot_mode_shapes(network, modes, n_shapes: int = 6):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> from hexbug_tracking import Ladder, normal_modes
+    >>> ladder = Ladder(2, 12)
+    >>> len(plot_mode_shapes(ladder, normal_modes(ladder), n_shapes=4).axes)
+    4
     """
     n_shapes = max(1, min(int(n_shapes), len(modes)))
     ncols = 2 if n_shapes > 1 else 1
@@ -194,6 +225,13 @@ def plot_analysis(analysis):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> from hexbug_tracking import analyze_tracks, read_tracks, sample_data_dir
+    >>> fig = plot_analysis(analyze_tracks(read_tracks(sample_data_dir() / "sample_tracks.parquet")))
+    >>> len(fig.axes) >= 3
+    True
     """
     s = analysis.summary
     fig = Figure(figsize=(11, 7), layout="constrained")

@@ -116,6 +116,14 @@ def welch_psd(x, *, fs: float, nperseg: int | None = None) -> PSDResult:
     Returns
     -------
     PSDResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(4096) / 20.0
+    >>> psd = welch_psd(np.sin(2 * np.pi * 0.5 * t), fs=20.0)
+    >>> psd.nperseg, psd.n_segments, float(psd.frequency[np.argmax(psd.psd)])
+    (1024, 7, 0.5078125)
     """
     x = np.asarray(x, dtype=float)
     if x.ndim != 1 or len(x) < 8:
@@ -166,6 +174,16 @@ def find_peak(frequency, psd, *, min_prominence: float = PEAK_MIN_PROMINENCE) ->
     Returns
     -------
     PeakResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = np.arange(4096) / 20.0
+    >>> noisy = np.sin(2 * np.pi * 0.5 * t) + np.random.default_rng(0).normal(0, 1, t.size)
+    >>> psd = welch_psd(noisy, fs=20.0)
+    >>> peak = find_peak(psd.frequency, psd.psd)
+    >>> bool(peak), round(peak.frequency, 2)
+    (True, 0.5)
     """
     f = np.asarray(frequency, dtype=float)
     p = np.asarray(psd, dtype=float)
@@ -268,6 +286,15 @@ def regime_label(m_perp, *, n_nodes: int, peak: PeakResult, angular_increments=N
         ``regime``, ``regime_reason``, ``ordered``, ``random_level``, ``rms_sampling_error``,
         ``order_threshold``, ``autocorrelation_time_frames``, ``n_effective``, ``n_reversals``,
         ``angular_increment_rms`` (None when no increment is known).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(1)
+    >>> m_perp = rng.normal(0, 1 / np.sqrt(48), 2000)  # independent random polarities, N = 24
+    >>> psd = welch_psd(m_perp, fs=1.0)
+    >>> regime_label(m_perp, n_nodes=24, peak=find_peak(psd.frequency, psd.psd))["regime"]
+    'disordered'
     """
     m = np.asarray(m_perp, dtype=float)
     level = 1.0 / np.sqrt(2 * n_nodes)

@@ -71,6 +71,12 @@ def run_demo(output: str | Path = "demo_output", *, budget: int = DEMO_BUDGET, p
     dict
         ``tracks`` (DataFrame), ``analysis`` (Analysis), ``fit`` (FitResult), ``truth`` (dict),
         ``files`` (list of Path), ``seconds`` (dict: time of each step), ``compare_skipped``.
+
+    Examples
+    --------
+    >>> out = run_demo("demo_output", budget=0, progress=False)
+    >>> out["fit"].indirect.n_simulations, round(out["fit"].Pi.value / out["truth"]["Pi"], 1), out["compare_skipped"][:12]
+    (0, 1.0, 'no replicas ')
     """
     output = Path(output)
     video = sample_scene_dir() / "video.mp4"

@@ -48,6 +48,12 @@ class Structure:
     prestretch : float
         ``alpha = l_eq / l0`` of the longitudinal springs (:data:`~hexbug_tracking.lattice.DEFAULT_PRESTRETCH`
         when nobody said otherwise).
+
+    Examples
+    --------
+    >>> st = Structure(3, 10, 1.5)
+    >>> st.n_nodes, st.network().shape
+    (30, (3, 10))
     """
 
     width: int
@@ -82,6 +88,11 @@ class Camera:
         Pixels per self-alignment length l_a (scenes and simulations written in pixels).
     calibration : dict or None
         Camera intrinsics and distortion (``hexbug calibrate``), when known.
+
+    Examples
+    --------
+    >>> Camera(exposure=0.5).to_dict()
+    {'exposure': 0.5, 'px_per_la': None, 'calibration': None}
     """
 
     exposure: float | None = None

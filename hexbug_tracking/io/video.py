@@ -263,7 +263,15 @@ class ArraySource(FrameSource):
 
 
 def open_source(source, *, fps: float | None = None) -> FrameSource:
-    """A :class:`FrameSource` for a video path, an image folder, an array or an existing source."""
+    """A :class:`FrameSource` for a video path, an image folder, an array or an existing source.
+
+    Examples
+    --------
+    >>> from hexbug_tracking.io.bundled import sample_data_dir
+    >>> with open_source(sample_data_dir() / "sample_scene" / "video.mp4") as video:
+    ...     len(video), video.shape, video.fps, video.get_frame(0).dtype.name
+    (901, (540, 960), 30.0, 'uint8')
+    """
     if isinstance(source, FrameSource):
         return source
     if isinstance(source, np.ndarray):

@@ -177,6 +177,16 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     ------
     ParameterError
         Unknown benchmark name, OUTDIR is a file, no benchmarks folder, or a time-out <= 0.
+
+    Examples
+    --------
+    >>> from pathlib import Path
+    >>> Path("scripts").mkdir()
+    >>> _ = Path("scripts/bench_toy.py").write_text("def main(quick, outdir): pass")
+    >>> toy = (Benchmark("toy", "bench_toy.py", "A toy benchmark"),)
+    >>> report = run_bench("bench", benchmarks=toy, scripts_dir="scripts", quick=True, echo=None)
+    >>> report.name, "A toy benchmark" in report.read_text()
+    ('REPORT.md', True)
     """
     names = [b.name for b in benchmarks]
     if only:

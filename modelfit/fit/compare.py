@@ -180,6 +180,16 @@ def compare_figures(result, outdir, *, curve_points: int = 7, seed: int = 1, dpi
 
     Needs a fit with step 2 (``budget > 0``) and identifiable Pi and D; otherwise writes nothing and
     returns ``{"skipped": reason}``.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import Ladder
+    >>> from modelfit import fit_tracks, simulate_ladder, trajectory_to_tracks
+    >>> ladder = Ladder(2, 12, spacing=10.0)
+    >>> traj = simulate_ladder(ladder, pi=0.3, noise=0.1, n_steps=40_000, save_every=20, seed=3)
+    >>> result = fit_tracks(trajectory_to_tracks(traj, ladder), budget=3, seed=1)
+    >>> sorted(compare_figures(result, "figures", curve_points=3))
+    ['compare.png', 'compare_curve.png', 'compare_histogram.png', 'compare_modes.png', 'compare_spectrum.png']
     """
     if curve_points < 2:
         raise ParameterError(f"the model curve needs at least 2 Pi values (--curve-points), got {curve_points}")

@@ -38,6 +38,15 @@ class Estimate:
     reason : str
         Why it is not identifiable (empty otherwise).
     unit : str
+
+    Examples
+    --------
+    >>> est = Estimate(0.05, (0.045, 0.055), 0.0025, unit="")
+    >>> bool(est), str(est)
+    (True, '0.05 [0.045, 0.055]')
+    >>> unknown = Estimate(None, (0.0, float("inf")), identifiable=False, reason="frozen state")
+    >>> bool(unknown), unknown.to_dict()["interval"]
+    (False, [0.0, None])
     """
 
     value: float | None

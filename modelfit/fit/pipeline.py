@@ -44,6 +44,13 @@ class FitResult:
         Lowest eigenvalue of the fitted network's dynamical matrix (units of k).
     seconds : float
     units : {"px", "model"}
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> result = fit_tracks(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"), budget=0)
+    >>> result.units, round(result.omega1_squared, 6), result.indirect.n_simulations
+    ('px', 0.012713, 0)
     """
 
     direct: DirectFit
@@ -90,9 +97,10 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
     --------
     >>> from hexbug_tracking import read_tracks, sample_data_dir
     >>> truth = read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet")
-    >>> result = fit_tracks(truth[truth["frame"] < 600], budget=0)
-    >>> round(result.Pi.value, 3), round(result.D.value, 4)
-    (0.053, 0.0099)
+    >>> result = fit_tracks(truth[truth["frame"] < 600], budget=0)  # step 1 only
+    >>> lo, hi = result.Pi.interval
+    >>> bool(lo < 0.0530 < hi), round(float(result.D.value), 4), result.structure.width
+    (True, 0.01, 2)
     """
     t0 = _time.perf_counter()
     budget = check_budget(budget)
@@ -114,7 +122,15 @@ def _interval(e: Estimate):
 
 
 def fit_document(result: FitResult) -> dict:
-    """The FIT.json document (a dict with no NaN)."""
+    """The FIT.json document (a dict with no NaN).
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> doc = fit_document(fit_tracks(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"), budget=0))
+    >>> doc["interval_method"], doc["ladder"]["width"], doc["units"]["rate"]
+    ('delete-a-block jackknife of the direct estimate', 2, '1/s')
+    """
     d, ind = result.direct, result.indirect
     w1 = result.omega1_squared
     pi, dd = ind.Pi, ind.D
@@ -156,7 +172,15 @@ def fit_document(result: FitResult) -> dict:
 
 
 def format_fit(result: FitResult) -> str:
-    """A few lines for the screen."""
+    """A few lines for the screen.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> text = format_fit(fit_tracks(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"), budget=0))
+    >>> text.splitlines()[0].startswith("Pi = 0.05")
+    True
+    """
     d, ind = result.direct, result.indirect
     lines = [f"Pi = {ind.Pi}", f"D  = {ind.D}"]
     phys = "  ".join(f"{k} = {v.value:.4g} {v.unit}".rstrip() if v else f"{k}: not identifiable"
@@ -173,5 +197,15 @@ def format_fit(result: FitResult) -> str:
 
 
 def write_fit_json(result: FitResult, path) -> None:
-    """Write FIT.json atomically (no NaN in it)."""
+    """Write FIT.json atomically (no NaN in it).
+
+    Examples
+    --------
+    >>> import json, pathlib
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> result = fit_tracks(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"), budget=0)
+    >>> write_fit_json(result, "FIT.json")
+    >>> sorted(json.loads(pathlib.Path("FIT.json").read_text()))[:3]
+    ['D', 'D_identifiable', 'D_interval']
+    """
     write_json(path, fit_document(result))

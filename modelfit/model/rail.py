@@ -208,6 +208,12 @@ def simulate_rail(pi, noise, *, omega1_sq=1.0, dt=1e-2, steps, save_every=1, the
     Returns
     -------
     RailTrajectory
+
+    Examples
+    --------
+    >>> traj = simulate_rail(2.0, 0.1, steps=1000, seed=1)
+    >>> traj.theta.shape, float(traj.t[-1])
+    ((1001,), 10.0)
     """
     w, p, d = _check_common(pi, noise, omega1_sq, dt, steps, save_every, scheme)
     if rescaled:
@@ -329,6 +335,12 @@ def integrate_coarse_mode(pi, noise, *, omega1_sq=1.0, t_max, dt=None, save_ever
     Returns
     -------
     CoarseModeTrajectory
+
+    Examples
+    --------
+    >>> traj = integrate_coarse_mode(0.06, 1e-2, omega1_sq=0.0127, t_max=100.0)
+    >>> bool(traj.t[-1] >= 100.0), traj.m.shape == traj.t.shape
+    (True, True)
     """
     w, p, d = check_parameters(pi, noise, omega1_sq)
     if not np.isfinite(t_max) or t_max <= 0:
@@ -408,6 +420,12 @@ def coarse_mode_limit_cycle(pi, noise, *, omega1_sq=1.0, m0=None, relax=40.0, n_
     Returns
     -------
     LimitCycle
+
+    Examples
+    --------
+    >>> cycle = coarse_mode_limit_cycle(0.06, 1e-2, omega1_sq=0.0127)  # above Pi_c = 0.0454
+    >>> round(cycle.amplitude, 3), round(cycle.frequency, 4)
+    (0.653, 0.0128)
     """
     w, p, d = check_parameters(pi, noise, omega1_sq, noise_positive=True)
     period = 2.0 * np.pi / np.sqrt(w * d)

@@ -89,6 +89,13 @@ class Trajectory:
         ``nonlinear``, ``pinned``, ``replicas``; with R runs ``pi`` and ``noise`` are (R,) lists.
     u_final : (2N,) or (R, 2N) float array, n_final : (N, 2) or (R, N, 2) float array
         The exact final state (``n`` the unit polarity vectors), to continue a run.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import Ladder
+    >>> traj = simulate_ladder(Ladder(2, 12), pi=0.05, noise=1e-2, n_steps=100, save_every=10, seed=1, replicas=3)
+    >>> traj.n_runs, traj.u.shape, traj.run(2).theta.shape
+    (3, (3, 11, 24, 2), (11, 24))
     """
 
     t: np.ndarray
@@ -144,6 +151,12 @@ def stability_bound(network: SpringNetwork, *, pinned=None) -> float:
 
     ``omega_max^2`` is the largest eigenvalue of the dynamical matrix (of its mobile part when nodes
     are pinned); for nonlinear springs it is the harmonic value at the reference state.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import Ladder
+    >>> round(stability_bound(Ladder(2, 12)), 4)  # the default dt = 0.01 is far inside it
+    0.5074
     """
     matrix, _ = _reduced_matrix(network, _check_pinned(network, pinned))
     return STABILITY_LIMIT / _extreme_eigenvalues(matrix)[1]
@@ -284,6 +297,13 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     -----
     FloppyModeWarning
         The (mobile) network has zero modes: displacements along them are not bounded.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import Ladder
+    >>> traj = simulate_ladder(Ladder(2, 12), pi=0.05, noise=1e-2, n_steps=1000, save_every=100, seed=1)
+    >>> float(traj.t[-1]), traj.u.shape, traj.theta.shape
+    (10.0, (11, 24, 2), (11, 24))
     """
     engine = resolve_engine(engine)
     if integrator not in _INTEGRATORS:
@@ -388,6 +408,14 @@ def force_balance(network: SpringNetwork, theta, *, pi: float) -> np.ndarray:
     ------
     ParameterError
         When ``M`` has zero (floppy) modes: there is no unique force-balanced state.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hexbug_tracking import Ladder
+    >>> u = force_balance(Ladder(2, 12), np.full(24, np.pi / 2), pi=0.05)  # every Hexbug pushes across
+    >>> u.shape, round(float(u[:, 1].max()), 3), bool(abs(u[:, 0]).max() < 1e-12)
+    ((24, 2), 4.8, True)
     """
     theta = np.asarray(theta, dtype=float)
     if theta.shape != (network.n_nodes,):

@@ -114,6 +114,11 @@ def critical_activity(noise, *, omega1_sq=1.0):
     -------
     float
         ``Pi_c`` (dimensionless coupling ``l_e / l_a``).
+
+    Examples
+    --------
+    >>> critical_activity(1e-3, omega1_sq=0.0127)
+    0.0274
     """
     w, d = check_parameters(None, noise, omega1_sq)
     return 2.0 * (w + d)
@@ -134,6 +139,12 @@ def eigenvalues(pi, noise, *, omega1_sq=1.0):
     (2,) complex array, 1 / model time
         The two roots, ordered by increasing imaginary part then real part (complex conjugate
         pair ``(a - i b, a + i b)`` when the discriminant is negative).
+
+    Examples
+    --------
+    >>> lam = eigenvalues(0.053, 1e-2, omega1_sq=0.0127)  # above Pi_c: a growing oscillation
+    >>> bool(lam.real.max() > 0), round(float(abs(lam.imag).max()), 4)
+    (True, 0.0111)
     """
     w, p, d = check_parameters(pi, noise, omega1_sq)
     tr = 0.5 * p - w - d
@@ -164,6 +175,11 @@ def onset_frequency(noise, *, omega1_sq=1.0):
     -------
     float
         ``Omega`` in rad / model time (the imaginary part of :func:`eigenvalues` at ``Pi_c``).
+
+    Examples
+    --------
+    >>> round(onset_frequency(1e-2, omega1_sq=0.0127), 5)  # omega_1 sqrt(D)
+    0.01127
     """
     w, d = check_parameters(None, noise, omega1_sq)
     return float(np.sqrt(w * d))
@@ -225,6 +241,12 @@ def normal_form(pi, noise, *, omega1_sq=1.0):
     Returns
     -------
     NormalForm
+
+    Examples
+    --------
+    >>> nf = normal_form(0.06, 1e-2, omega1_sq=0.0127)
+    >>> round(nf.linear.real, 5), round(nf.amplitude, 3)  # growth rate (Pi - Pi_c) / 4
+    (0.00365, 0.827)
     """
     w, p, d = check_parameters(pi, noise, omega1_sq, noise_positive=True)
     mu = d / w
@@ -303,6 +325,11 @@ def rail_theta0(pi, *, omega1_sq=1.0):
     -------
     float
         ``theta_0`` in radians, in ``(0, pi/2]``.
+
+    Examples
+    --------
+    >>> round(rail_theta0(2.0), 6)
+    0.785398
     """
     w, p = check_parameters(pi, None, omega1_sq)
     if p < w:
@@ -338,6 +365,11 @@ def rail_theta1(pi, *, omega1_sq=1.0, kick=1e-7, rtol=1e-12):
         ``Pi = omega_1^2``). Accurate to ~1e-9 rad for ``Pi / omega_1^2 >= 1.01``; for
         ``Pi / omega_1^2 - 1 < 1e-3`` a near-threshold expansion is used
         (``pi/2 - theta_1 = (2 - 0.2 (Pi/w - 1)) (pi/2 - theta_0)``, fitted to the integration).
+
+    Examples
+    --------
+    >>> round(rail_theta1(2.0), 4)
+    0.1628
     """
     th0 = rail_theta0(pi, omega1_sq=omega1_sq)
     return _theta1_rescaled(float(pi) / float(omega1_sq), float(th0), float(kick), float(rtol))
@@ -465,6 +497,12 @@ def rail_current(pi, noise, *, omega1_sq=1.0):
         ``D J``: probability per unit model time crossing any ``theta`` in
         ``(theta_1, theta_0)`` (four such exits per turn, so jumps between the two sets of
         fixed points happen at the rate ``4 D J``).
+
+    Examples
+    --------
+    >>> j, flux = rail_current(2.0, 0.1)
+    >>> round(j, 4), round(flux, 4)
+    (2.5275, 0.2527)
     """
     w, p, d = check_parameters(pi, noise, omega1_sq)
     if p <= w:
@@ -510,6 +548,12 @@ def rail_density(theta, pi, *, omega1_sq=1.0):
 
     Dispatches to :func:`rail_density_below` (``Pi <= omega_1^2``) or
     :func:`rail_density_above`. Same parameters and return value.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rail_density(np.array([0.0, 1.0]), 2.0).round(4).tolist()  # no weight beyond theta_0 = pi / 4
+    [0.7413, 0.0]
     """
     w, p = check_parameters(pi, None, omega1_sq)
     if p <= w:

@@ -276,7 +276,17 @@ def _scene(scene) -> Scene:
 
 
 def scene_video(scene, *, frames: int | None = None, engine: str = "auto") -> tuple[SceneVideo, SceneMotion]:
-    """Simulate a scene and return its frame source (and the model motion)."""
+    """Simulate a scene and return its frame source (and the model motion).
+
+    Examples
+    --------
+    >>> from modelfit import parse_scene
+    >>> scene = parse_scene({"structure": {"width": 2, "length": 3}, "dynamics": {"duration": 20.0, "burn_in": 0.0},
+    ...                      "camera": {"resolution": [320, 160], "px_per_cm": 4.0, "lattice_spacing_cm": 12.0}})
+    >>> video, motion = scene_video(scene)
+    >>> len(video), video.get_frame(0).shape, motion.u.shape
+    (5, (160, 320, 3), (5, 6, 2))
+    """
     scene = _scene(scene)
     motion = simulate_scene(scene, frames=frames)
     m = camera_mapping(scene)
@@ -404,6 +414,15 @@ def make_scene(scene, outdir, *, frames: int | None = None, preview=None, engine
     -------
     dict
         Paths written: ``video``, ``truth``, ``scene``, ``trajectory``, ``preview``.
+
+    Examples
+    --------
+    >>> from modelfit import parse_scene
+    >>> scene = parse_scene({"structure": {"width": 2, "length": 3}, "dynamics": {"duration": 20.0, "burn_in": 0.0},
+    ...                      "camera": {"resolution": [320, 160], "px_per_cm": 4.0, "lattice_spacing_cm": 12.0}})
+    >>> paths = make_scene(scene, "scene", progress=False)
+    >>> sorted(paths), paths["video"].name
+    (['scene', 'trajectory', 'truth', 'video'], 'video.mp4')
     """
     video, motion = scene_video(scene, frames=frames, engine=engine)
     with video:
@@ -436,6 +455,16 @@ def render_tracks(table: pd.DataFrame, scene, outdir=None, *, preview=None, engi
     -------
     SceneVideo or dict
         The frame source when ``outdir`` is None, else the paths written.
+
+    Examples
+    --------
+    >>> from modelfit import parse_scene
+    >>> scene = parse_scene({"structure": {"width": 2, "length": 3}, "dynamics": {"duration": 20.0, "burn_in": 0.0},
+    ...                      "camera": {"resolution": [320, 160], "px_per_cm": 4.0, "lattice_spacing_cm": 12.0}})
+    >>> video, _ = scene_video(scene)
+    >>> again = render_tracks(video.truth(), scene)  # any tracks table, drawn with this camera
+    >>> bool((again.get_frame(2) == video.get_frame(2)).all())
+    True
     """
     scene = _scene(scene)
     st = scene.structure

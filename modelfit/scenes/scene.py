@@ -198,6 +198,13 @@ def parse_scene(raw: dict, *, source: str = "<dict>") -> Scene:
     ------
     SceneError
         Naming the table and key, and the allowed keys, effects, type or range.
+
+    Examples
+    --------
+    >>> scene = parse_scene({"structure": {"width": 2, "length": 3}, "dynamics": {"duration": 20.0, "burn_in": 0.0},
+    ...                      "camera": {"resolution": [320, 160], "px_per_cm": 4.0, "lattice_spacing_cm": 12.0}})
+    >>> scene.n_frames, scene.camera["codec"], scene.appearance["contrast"]
+    (5, 'h264', 'light_on_dark')
     """
     if not isinstance(raw, dict):
         raise _err(source, "a scene must be a table of tables")
@@ -298,6 +305,13 @@ def load_scene(path: str | os.PathLike) -> Scene:
     ------
     SceneError
         The file is missing or not valid TOML/JSON, or a key, type or value is not allowed.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import sample_data_dir
+    >>> scene = load_scene(sample_data_dir() / "sample_scene.toml")
+    >>> scene.n_frames, scene.structure["width"], scene.structure["length"], scene.dynamics["D"]
+    (901, 2, 12, 0.01)
     """
     path = Path(path)
     if not path.exists():

@@ -294,7 +294,18 @@ def client_for(*, client=None, scheduler: str | None = None, workers: int | None
 
 
 def read_results(outdir: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, pd.DataFrame]]:
-    """The merged table and curve families of a finished sweep folder."""
+    """The merged table and curve families of a finished sweep folder.
+
+    Examples
+    --------
+    >>> from modelfit.sweeps.sweep import parse_sweep, run_sweep
+    >>> sweep = parse_sweep({"sweep": {"model": "rail", "seed": 1}, "grid": {"Pi": [2.0], "D": [0.1]},
+    ...                      "run": {"duration": 50.0}})
+    >>> _ = run_sweep(sweep, "sweep_out", serial=True, progress=False)
+    >>> table, curves = read_results("sweep_out")
+    >>> len(table), sorted(curves)
+    (1, ['spectrum'])
+    """
     outdir = Path(outdir)
     path = outdir / "results.parquet"
     if not path.exists():

@@ -452,6 +452,12 @@ def write_report(outdir: str | os.PathLike = "reports/paper", *, full: bool = Fa
     -------
     Path
         The report file.
+
+    Examples
+    --------
+    >>> path = write_report("report", only=["fig6"], scale=0.05, serial=True, progress=False)  # a quick look
+    >>> path.name, (path.parent / "fig6.png").is_file()
+    ('REPORT.md', True)
     """
     outdir = Path(outdir)
     names = list(FIGURES) if not only else list(only)

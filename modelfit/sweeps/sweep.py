@@ -309,7 +309,15 @@ def parse_sweep(data: dict, *, source: str = "<string>") -> Sweep:
 
 
 def load_sweep(path: str | os.PathLike) -> Sweep:
-    """Read and validate a sweep file (TOML). Raises ParameterError on a bad file."""
+    """Read and validate a sweep file (TOML). Raises ParameterError on a bad file.
+
+    Examples
+    --------
+    >>> from hexbug_tracking.io.bundled import source_root
+    >>> sweep = load_sweep(source_root() / "sweeps" / "smoke.toml")
+    >>> sweep.model, sweep.n_points, sweep.n_tasks
+    ('ladder', 3, 6)
+    """
     path = Path(path)
     try:
         text = path.read_text()
@@ -402,6 +410,14 @@ def run_sweep(sweep: Sweep | str | os.PathLike, outdir: str | os.PathLike, *, cl
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    >>> sweep = parse_sweep({"sweep": {"model": "rail", "seed": 1}, "grid": {"Pi": [0.5, 2.0], "D": [0.1]},
+    ...                      "run": {"duration": 50.0}})
+    >>> result = run_sweep(sweep, "sweep_out", serial=True, progress=False)
+    >>> result.n_tasks, result.n_failed, sorted(result.table["Pi"])
+    (2, 0, [0.5, 2.0])
     """
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)

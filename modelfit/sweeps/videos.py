@@ -71,6 +71,14 @@ def track_batch(videos, outdir: str | os.PathLike, *, width: int, length: int, c
     Returns
     -------
     SweepResult
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir
+    >>> video = sample_data_dir() / "sample_scene" / "video.mp4"
+    >>> result = track_batch([video], "batch", width=2, length=12, serial=True, progress=False, last=9)
+    >>> result.n_failed, len(read_tracks("batch/tracks/video.parquet"))
+    (0, 240)
     """
     outdir = Path(outdir).resolve()
     videos = [Path(v).resolve() for v in videos]
