@@ -8,8 +8,6 @@ layout, the data path and the contracts are in docs/architecture.md; this packag
 
 from __future__ import annotations
 
-import importlib
-
 from .errors import (
     HexbugError,
     LatticeError,
@@ -19,6 +17,7 @@ from .errors import (
     UnstableTimeStepError,
     VideoError,
 )
+from .lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -48,13 +47,4 @@ __all__ = ["HexbugError", "LatticeError", "ParameterError", "SceneError", "Track
            "VideoError", "__version__", *_API]
 
 
-def __getattr__(name):
-    if name in _API:
-        value = getattr(importlib.import_module(f"{__name__}.{_API[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_API))
+__getattr__, __dir__ = lazy_exports(__name__, _API, globals())

@@ -9,7 +9,7 @@ ladder, the rail, the paper's theory), :mod:`modelfit.fit`, :mod:`modelfit.scene
 
 from __future__ import annotations
 
-import importlib
+from hexbug_tracking.lazy import lazy_exports
 
 #: Public name -> module that defines it (imported on first access).
 _API = {
@@ -36,13 +36,4 @@ _API = {
 __all__ = list(_API)
 
 
-def __getattr__(name):
-    if name in _API:
-        value = getattr(importlib.import_module(f"{__name__}.{_API[name]}"), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_API))
+__getattr__, __dir__ = lazy_exports(__name__, _API, globals())
