@@ -17,7 +17,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import LatticeError, ParameterError
 
@@ -324,46 +323,132 @@ class NormalModes:
 
 def _fix_sign(vectors: np.ndarray) -> np.ndarray:
     """Make the first component whose size is at least half the largest one positive."""
-    out = vectors.copy()
-    for k in range(out.shape[1]):
-        v = out[:, k]
-        j = np.argmax(np.abs(v) >= 0.5 * np.abs(v).max())
-        if v[j] < 0:
-            out[:, k] = -v
-    return out
+    size = np.abs(vectors)
+    first = np.argmax(size >= 0.5 * size.max(axis=0, initial=0.0), axis=0)
+    flip = vectors[first, np.arange(vectors.shape[1])] < 0
+    return np.where(flip, -vectors, vectors)
 
 
 def _canonical_basis(block: np.ndarray) -> np.ndarray:
     """A reproducible orthonormal basis of the span of ``block`` (n, d), independent of the input basis.
 
-    Greedy pivoting on the (unique) projector onto the span: at each step take the coordinate axis
-    (in index order, ties broken by the first) whose projection is largest, normalize, and deflate.
+    Greedy pivoting on the (unique) projector ``P = Q Q^T`` onto the span: at each step take the
+    coordinate axis (in index order, ties broken by the first) whose projection ``P e_j`` is largest,
+    normalize it, and deflate ``P`` by it. ``P`` is never formed: ``|P e_j|`` is the norm of row ``j``
+    of ``Q`` (``P^2 = P``), ``P e_j = Q q_j``, and deflating ``P`` by ``v = Q q_j / |q_j|`` is
+    ``Q <- Q - v q_j^T / |q_j|``, so each step costs O(n d) instead of O(n^2).
     """
-    n, d = block.shape
     q, _ = np.linalg.qr(block)
-    projector = q @ q.T
-    basis = []
-    for _ in range(d):
-        norms = np.linalg.norm(projector, axis=0)
+    basis = np.empty_like(q)
+    for m in range(q.shape[1]):
+        norms = np.sqrt(np.einsum("ij,ij->i", q, q))
         j = int(np.argmax(norms >= norms.max() * (1 - 1e-9)))
-        v = projector[:, j] / norms[j]
-        basis.append(v)
-        projector = projector - np.outer(v, v @ projector)
-    return np.column_stack(basis)
+        row = q[j] / norms[j]
+        v = q @ row
+        basis[:, m] = v
+        q = q - np.outer(v, row)
+    return basis
+
+
+def _levels(omega2: np.ndarray, scale: float) -> np.ndarray:
+    """Start index of each degenerate level of an ascending spectrum, and ``len(omega2)`` last."""
+    gaps = np.flatnonzero(np.diff(omega2) > DEGENERACY_RTOL * scale) + 1
+    return np.r_[0, gaps, len(omega2)]
+
+
+def _spectrum_scale(omega2: np.ndarray) -> float:
+    return max(1.0, float(np.max(np.abs(omega2)))) if len(omega2) else 1.0
 
 
 def _canonicalize_degenerate(omega2: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     out = vectors.copy()
-    start = 0
-    scale = max(1.0, float(np.max(np.abs(omega2)))) if len(omega2) else 1.0
-    while start < len(omega2):
-        stop = start + 1
-        while stop < len(omega2) and omega2[stop] - omega2[start] <= DEGENERACY_RTOL * scale:
-            stop += 1
+    bounds = _levels(omega2, _spectrum_scale(omega2))
+    for start, stop in zip(bounds[:-1], bounds[1:]):
         if stop - start > 1:
             out[:, start:stop] = _canonical_basis(out[:, start:stop])
-        start = stop
     return out
+
+
+def _whole_levels(omega2: np.ndarray, k: int, scale: float) -> int:
+    """How many of the ascending ``omega2`` the lowest ``k`` modes fill, completed to whole levels."""
+    bounds = _levels(omega2, scale)
+    return int(bounds[np.searchsorted(bounds, k)])
+
+
+#: Residual ``|M x - omega^2 x|`` below which the block solver's modes count as converged, relative to
+#: the largest diagonal entry of ``M``.
+SPARSE_RTOL = 1e-12
+_SPARSE_MAX_ITER = 400
+
+
+def _shifted_solver(matrix: sp.csr_matrix, sigma: float):
+    """``X -> (M - sigma I)^-1 X``: banded Cholesky after a reverse Cuthill-McKee ordering.
+
+    Raises LatticeError when ``M - sigma I`` is not positive definite (``M`` has eigenvalues below
+    ``sigma``: a compressed, unstable network).
+    """
+    import scipy.linalg as sla
+    from scipy.sparse.csgraph import reverse_cuthill_mckee
+
+    n = matrix.shape[0]
+    perm = reverse_cuthill_mckee(matrix.tocsr(), symmetric_mode=True)
+    shifted = (matrix.tocsr()[perm][:, perm] - sigma * sp.identity(n, format="csr")).tocoo()
+    lower = shifted.row >= shifted.col
+    width = int(np.max(shifted.row[lower] - shifted.col[lower]))
+    band = np.zeros((width + 1, n))
+    band[shifted.row[lower] - shifted.col[lower], shifted.col[lower]] = shifted.data[lower]
+    try:
+        factor = sla.cholesky_banded(band, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        raise LatticeError("the dynamical matrix has negative eigenvalues (a compressed, unstable network): "
+                           "use method='dense' for its lowest modes") from None
+    inverse = np.argsort(perm)
+
+    def solve(x):
+        return sla.cho_solve_banded((factor, True), x[perm], check_finite=False)[inverse]
+
+    return solve
+
+
+def _lowest_sparse(matrix: sp.csr_matrix, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The lowest ``k`` eigenpairs of the PSD ``M``, completed to whole degenerate levels.
+
+    Block shift-invert subspace iteration with Rayleigh-Ritz: ``Y = (M - sigma I)^-1 X`` for a block
+    ``X`` of ``p > k`` vectors, then the Ritz pairs of ``M`` on ``span(Y)``, until the residuals of
+    every wanted mode and of the first mode above them are below ``SPARSE_RTOL``. A block solver
+    converges on a degenerate level as a whole (each mode at the rate
+    ``(omega_i^2 - sigma) / (omega_{p+1}^2 - sigma)``), where single-vector Lanczos (ARPACK) finds the
+    copies of a level one by one, or misses some. The block grows when the level of mode ``k`` reaches
+    its edge. The start block is drawn from a fixed seed, so runs are reproducible; the canonical
+    basis of each level makes the result independent of it anyway.
+    """
+    import scipy.linalg as sla
+
+    n = matrix.shape[0]
+    scale = max(float(np.max(np.abs(matrix.diagonal()))), np.finfo(float).tiny)
+    sigma = -1e-6 * scale  # just below the spectrum of a PSD M: zero modes included, fastest rates
+    solve = _shifted_solver(matrix, sigma)
+    p = min(n, 2 * k + 16)
+    x = np.random.default_rng(0).standard_normal((n, p))
+    theta = None
+    for iteration in range(_SPARSE_MAX_ITER):
+        y = solve(x)
+        if theta is None:  # the first block is far from orthonormal: QR, then an ordinary Rayleigh-Ritz
+            y, _ = np.linalg.qr(y)
+            theta, w = np.linalg.eigh(y.T @ (matrix @ y))
+        else:  # columns scaled by omega^2 - sigma: y is close to orthonormal, the Gram matrix well conditioned
+            y *= theta - sigma
+            theta, w = sla.eigh(y.T @ (matrix @ y), y.T @ y)
+        x = y @ w
+        stop = _whole_levels(theta, k, _spectrum_scale(theta))
+        residual = np.linalg.norm(matrix @ x[:, :stop + 1] - x[:, :stop + 1] * theta[:stop + 1], axis=0)
+        if (stop < p or p == n) and residual.max() <= SPARSE_RTOL * scale:
+            return theta[:stop], x[:, :stop]
+        if p < n and (stop + 1 >= p or iteration % 100 == 99):  # the block is too small: grow it
+            extra = np.random.default_rng(p).standard_normal((n, min(n, 2 * p) - p))
+            x, theta, p = np.hstack([x, extra]), None, min(n, 2 * p)
+    raise LatticeError(f"the block eigensolver did not converge in {_SPARSE_MAX_ITER} iterations; "
+                       "use method='dense'")
 
 
 def _label(network: SpringNetwork, vectors: np.ndarray):
@@ -393,10 +478,14 @@ def normal_modes(network: SpringNetwork, k: int | None = None, *, method: str = 
     ----------
     network : SpringNetwork
     k : int, optional
-        Number of lowest modes wanted (default: all 2N).
+        Number of lowest modes wanted (default: all 2N), completed to whole degenerate levels: when
+        mode ``k`` lies inside a level, the result holds the whole level (``len(result) >= k``), so
+        that its canonical basis is defined.
     method : {"auto", "dense", "sparse"}
-        ``auto`` uses a dense symmetric eigensolver for all modes or small networks and a
-        shift-invert sparse solver (Lanczos, ARPACK) for the lowest ``k`` of a large one.
+        ``auto`` uses a dense symmetric eigensolver for all modes or small networks and a block
+        shift-invert solver (subspace iteration on a banded Cholesky factor, see
+        :func:`_lowest_sparse`) for the lowest ``k`` of a large one. The sparse solver needs a
+        positive semi-definite matrix (a stretched or unstretched network, not a compressed one).
 
     Returns
     -------
@@ -420,17 +509,15 @@ def normal_modes(network: SpringNetwork, k: int | None = None, *, method: str = 
     if use_sparse:
         if k >= n_dof - 1:
             raise ParameterError(f"the sparse solver needs k < 2N - 1 = {n_dof - 1}; use method='dense'")
-        n_extra = min(n_dof - 2, k + 8)  # a margin so that a degenerate level at the edge is whole
-        sigma = -1e-2 * float(matrix.diagonal().mean())
-        v0 = np.cos(np.arange(n_dof) * 0.7) + 1.5  # fixed start vector: reproducible ARPACK runs
-        omega2, vectors = spla.eigsh(matrix, k=n_extra, sigma=sigma, which="LM", v0=v0)
+        omega2, vectors = _lowest_sparse(matrix, k)
     else:
         omega2, vectors = np.linalg.eigh(matrix.toarray())
     order = np.argsort(omega2, kind="stable")
     omega2, vectors = omega2[order], vectors[:, order]
     omega2 = np.where(np.abs(omega2) < ZERO_MODE_TOL, 0.0, omega2)
     vectors = _fix_sign(_canonicalize_degenerate(omega2, vectors))
-    omega2, vectors = omega2[:k], vectors[:, :k]
+    stop = _whole_levels(omega2, k, _spectrum_scale(omega2))
+    omega2, vectors = omega2[:stop], np.ascontiguousarray(vectors[:, :stop])
     n_zero = int(np.sum(omega2 < ZERO_MODE_TOL))
     if n_zero:
         warnings.warn(f"the network has {n_zero} zero (floppy) modes: there is no restoring force along them "

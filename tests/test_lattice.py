@@ -122,20 +122,98 @@ def test_no_prestress_has_floppy_transverse_modes():
     assert not stiff.is_floppy and stiff.n_zero_modes == 0
 
 
-def test_large_ladder_lowest_modes_sparse_matches_closed_form():
-    modes = normal_modes(Ladder(10, 60, ALPHA), k=20)
+def _projector_basis(block):
+    """The canonical basis as first written: greedy pivoting on the explicit projector (the reference)."""
+    q, _ = np.linalg.qr(block)
+    projector = q @ q.T
+    basis = []
+    for _ in range(block.shape[1]):
+        norms = np.linalg.norm(projector, axis=0)
+        j = int(np.argmax(norms >= norms.max() * (1 - 1e-9)))
+        v = projector[:, j] / norms[j]
+        basis.append(v)
+        projector = projector - np.outer(v, v @ projector)
+    return np.column_stack(basis)
+
+
+@pytest.mark.parametrize("case", ["random_span", "ladder_level_with_ties"])
+def test_canonical_basis_equals_the_projector_reference(case):
+    from hexbug_tracking.lattice import _canonical_basis
+
+    rng = np.random.default_rng(3)
+    if case == "random_span":
+        block = rng.normal(size=(60, 7))
+    else:  # a 4-fold longitudinal level: many pivots tie exactly (mirror-symmetric rows and columns)
+        modes = normal_modes(Ladder(4, 9, ALPHA))
+        level = np.flatnonzero(np.isclose(modes.omega2, modes.omega2[modes.kind == "longitudinal"][0], atol=1e-9))
+        assert len(level) == 4
+        block = modes.vectors[:, level] @ np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    fast = _canonical_basis(block)
+    np.testing.assert_allclose(fast, _projector_basis(block), atol=1e-12)
+    np.testing.assert_allclose(fast.T @ fast, np.eye(block.shape[1]), atol=1e-12)
+
+
+def test_k_is_completed_to_whole_degenerate_levels():
+    full = normal_modes(Ladder(2, 12, ALPHA))
+    assert np.isclose(full.omega2[2], full.omega2[3])  # modes 3 and 4: the longitudinal pair
+    three = normal_modes(Ladder(2, 12, ALPHA), k=3)
+    assert len(three) == 4
+    np.testing.assert_array_equal(three.vectors, full.vectors[:, :4])
+    assert len(normal_modes(Ladder(2, 12, ALPHA), k=2)) == 2
+
+
+def test_large_ladder_sparse_block_solver_matches_closed_form_and_the_dense_basis():
+    """W = 10, L = 60, k = 20: mode 20 lies inside a 10-fold longitudinal level, so 24 modes come back;
+    the block solver's basis of each level is made canonical, equal to the dense solver's."""
+    sparse = normal_modes(Ladder(10, 60, ALPHA), k=20)
     transverse, longitudinal = ladder_mode_closed_form(10, 60, ALPHA)
-    np.testing.assert_allclose(modes.omega2, np.sort(np.r_[transverse, longitudinal])[:20], atol=1e-10)
-    assert modes.vectors.shape == (1200, 20)
-    np.testing.assert_allclose(modes.vectors.T @ modes.vectors, np.eye(20), atol=1e-8)
+    exact = np.sort(np.r_[transverse, longitudinal])
+    assert np.sum(np.isclose(exact, exact[19], rtol=0, atol=1e-12)) == 10  # the hard case: a 10-fold level at k
+    assert len(sparse) == 24 and sparse.vectors.shape == (1200, 24)
+    np.testing.assert_allclose(sparse.omega2, exact[:24], atol=1e-12, rtol=0)
+    np.testing.assert_allclose(sparse.vectors.T @ sparse.vectors, np.eye(24), atol=1e-12)
+    dense = normal_modes(Ladder(10, 60, ALPHA), k=20, method="dense")
+    np.testing.assert_allclose(sparse.vectors, dense.vectors, atol=1e-9)
+    np.testing.assert_array_equal(sparse.kind, dense.kind)
+    np.testing.assert_array_equal(sparse.harmonic, dense.harmonic)
+
+
+@pytest.mark.slow
+def test_lowest_50_modes_of_a_12000_dof_ladder():
+    """W = 30, L = 200: mode 50 falls inside the 30-fold second longitudinal level (modes 35-64)."""
+    network = Ladder(30, 200, ALPHA)
+    modes = normal_modes(network, k=50)
+    transverse, longitudinal = ladder_mode_closed_form(30, 200, ALPHA)
+    exact = np.sort(np.r_[transverse, longitudinal])
+    assert len(modes) == 64 and np.sum(np.isclose(exact, exact[49], rtol=0, atol=1e-12)) == 30
+    np.testing.assert_allclose(modes.omega2, exact[:64], atol=1e-12, rtol=0)
+    np.testing.assert_allclose(modes.vectors.T @ modes.vectors, np.eye(64), atol=1e-12)
+    residual = dynamical_matrix(network) @ modes.vectors - modes.vectors * modes.omega2
+    assert np.abs(residual).max() < 1e-10
+    # the canonical basis of a longitudinal level puts each row's chain in its own mode
+    for k in np.flatnonzero(modes.kind == "longitudinal"):
+        rows_moving = np.abs(modes.vectors[0::2, k].reshape(30, 200)).sum(axis=1) > 1e-8
+        assert rows_moving.sum() == 1
 
 
 def test_sparse_and_dense_agree_on_a_floppy_network():
+    """No prestress: the 40 in-phase transverse modes are zero modes, one 40-fold level, all returned."""
     with pytest.warns(FloppyModeWarning):
         sparse = normal_modes(Ladder(3, 40, 1.0), k=10, method="sparse")
     with pytest.warns(FloppyModeWarning):
         dense = normal_modes(Ladder(3, 40, 1.0), k=10, method="dense")
+    assert len(sparse) == len(dense) == 40 and sparse.n_zero_modes == 40
     np.testing.assert_allclose(sparse.omega2, dense.omega2, atol=1e-9)
+    np.testing.assert_allclose(sparse.vectors, dense.vectors, atol=1e-8)
+
+
+def test_sparse_solver_refuses_a_compressed_network():
+    """Rest lengths longer than the bonds: M has negative eigenvalues, which shift-invert from below cannot order."""
+    chain = Ladder(1, 300, ALPHA)
+    squeezed = SpringNetwork(positions=chain.positions, bonds=chain.bonds, rest_lengths=chain.rest_lengths * 2.0,
+                             stiffness=chain.stiffness, anchors=chain.anchors)
+    with pytest.raises(LatticeError, match="negative eigenvalues"):
+        normal_modes(squeezed, k=5, method="sparse")
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -493,8 +493,42 @@ def _sweep_section(d: Path, figdir: Path, stamp: str, quick: bool):
     return "\n".join(text), head, figs
 
 
+# --------------------------------------------------------------------------- normal modes
+def _modes_section(d: Path, figdir: Path, stamp: str, quick: bool):
+    table = pd.read_csv(d / "modes_speed.csv")
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    x = np.arange(len(table))
+    ax.bar(x - 0.2, table.first_round_cpu_s, 0.4, color="0.6", label="first round's method")
+    ax.bar(x + 0.2, table.cpu_s, 0.4, color="C0", label="normal_modes")
+    ax.set_yscale("log")
+    ax.set_xticks(x, [f"{c}\n({n} modes)" for c, n in zip(table.case, table.n_modes)], fontsize=8)
+    ax.set_ylabel("CPU seconds (one core)")
+    ax.legend(fontsize=7)
+    ax.set_title("Normal modes: CPU time side by side" + (" [quick]" if quick else ""), fontsize=9)
+    figs = [_save(fig, figdir / "modes_speed.png", stamp)]
+    head = {}
+    for r in table.itertuples():
+        head[f"modes {r.case} ({r.n_modes} modes, whole levels): CPU s"] = float(r.cpu_s)
+        head[f"modes {r.case}: first round's CPU s / now (same run)"] = float(r.speedup)
+        head[f"modes {r.case}: largest error of omega^2 against the closed form"] = float(r.max_omega2_error)
+    cols = ["case", "dof", "k", "n_modes", "level_size_at_k", "cpu_s", "first_round", "first_round_cpu_s", "speedup",
+            "max_omega2_error", "max_orthonormality_error", "max_residual", "first_round_n_modes",
+            "first_round_level_whole", "first_round_max_omega2_error", "load_before", "load_after"]
+    text = ["`hexbug_tracking.lattice.normal_modes` on ideal ladders against the first round's method in the same "
+            "run (see `bench_modes.py`): for the full spectrum dense `eigh` with the canonical basis of each "
+            "degenerate level by pivoting on the explicit projector; for the lowest k modes ARPACK shift-invert "
+            "Lanczos with k + 8 vectors. `normal_modes` computes the canonical basis from the level's "
+            "orthonormal basis only (O(n d^2) per level) and the lowest modes with a block shift-invert "
+            "subspace iteration on a banded Cholesky factor, completed to whole degenerate levels "
+            "(`level_size_at_k`: the size of the level holding mode k). Errors against the closed form "
+            "`ladder_mode_closed_form`. CPU time with a single-threaded BLAS.",
+            "", f"![modes](report/{figs[0]})", "", markdown_table(table[[c for c in cols if c in table]])]
+    return "\n".join(text), head, figs
+
+
 SECTIONS = {"simulate": _sim_section, "track": _track_section, "scenes": _scene_section, "fit": _fit_section,
-            "sweep": _sweep_section}
+            "sweep": _sweep_section, "modes": _modes_section}
 
 
 def _summary_figure(outdir: Path, sec_data: dict, stamp: str, quick: bool) -> str | None:

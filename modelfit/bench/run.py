@@ -61,6 +61,7 @@ BENCHMARKS = (
     Benchmark("scenes", "bench_render.py", "Scenes: cost of each imaging effect"),
     Benchmark("fit", "bench_fit.py", "Fit: data length and simulation budget"),
     Benchmark("sweep", "bench_sweep.py", "Sweeps: tasks per second on 1 and 2 local workers"),
+    Benchmark("modes", "bench_modes.py", "Normal modes: full spectrum and lowest modes of big ladders"),
 )
 
 #: Run one benchmark's ``main`` in a fresh interpreter: argv = script, quick (0/1), outdir.
