@@ -36,7 +36,7 @@ _API = {
     # tracks -> observables
     "tracks_to_arrays": "arrays", "TrackArrays": "arrays", "lattice_frame": "geometry",
     "LatticeFrame": "geometry", "polarizations": "observables", "mode_projections": "observables",
-    "welch_psd": "spectrum", "find_peak": "spectrum", "regime_label": "spectrum",
+    "welch_psd": "spectrum", "find_peak": "spectrum", "classify_regime": "regime",
     "analyze_tracks": "analysis", "Analysis": "analysis", "write_analysis": "analysis",
     "format_analysis": "analysis",
     "plot_polarizations": "plots", "plot_mode_projections": "plots", "plot_psd": "plots",

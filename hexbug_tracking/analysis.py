@@ -27,6 +27,7 @@ No NaN reaches a spectrum or a summary number; counts of each treatment are in t
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,7 +47,8 @@ from .observables import (
     mode_projections,
     polarizations,
 )
-from .spectrum import PeakResult, find_peak, regime_label, welch_psd
+from .regime import classify_regime
+from .spectrum import PeakResult
 
 __all__ = ["Analysis", "analyze_tracks", "analyze_arrays", "write_analysis", "format_analysis", "OUTPUT_FILES",
            "TIME_UNIT_NAMES"]
@@ -109,7 +111,8 @@ class Analysis:
 
 
 def analyze_tracks(table: pd.DataFrame, *, modes: NormalModes | None = None, nperseg: int | None = None,
-                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION) -> Analysis:
+                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION,
+                   skip: float = 0.0) -> Analysis:
     """All observables of a tracks table (video or simulation) and its ladder.
 
     Parameters
@@ -121,19 +124,25 @@ def analyze_tracks(table: pd.DataFrame, *, modes: NormalModes | None = None, npe
     modes : NormalModes, optional
         All 2N normal modes; default those of the structure the metadata names.
     nperseg : int, optional
-        Welch segment length in frames (default: see :func:`~hexbug_tracking.spectrum.welch_psd`).
+        Welch segment length in frames (default: chosen from the data by
+        :func:`~hexbug_tracking.regime.classify_regime`, a quarter of the series unless that cannot
+        resolve the reversals of M_perp).
     max_gap : int
         Longest run of dropped frames filled by interpolation before the spectrum.
     min_seen_fraction : float
         A frame with fewer than this fraction of nodes seen is dropped from M_par, M_perp.
+    skip : float
+        Drop the frames of the first ``skip`` units of ``time`` (seconds of video, model time for a
+        simulation): a start-up transient. Everything, the lattice frame included, uses the rest.
 
     Returns
     -------
     Analysis
         ``summary`` holds at least ``rms_M_perp``, ``rms_M_par``, ``random_level``
         (``1/sqrt(2N)``), ``peak_frequency`` (None without a peak), ``peak_angular_frequency``,
-        ``peak_width``, ``regime`` and the numbers that decided it, the Welch window and segment,
-        the lattice frame and the NaN-handling counts.
+        ``peak_width``, ``regime`` and the numbers that decided it
+        (:func:`~hexbug_tracking.regime.classify_regime`), the Welch window and segment, the
+        lattice frame, the NaN-handling counts and ``skipped_time``, ``n_frames_skipped``.
 
     Examples
     --------
@@ -143,12 +152,29 @@ def analyze_tracks(table: pd.DataFrame, *, modes: NormalModes | None = None, npe
     ('oscillating', 0.3)
     """
     return analyze_arrays(tracks_to_arrays(table), modes=modes, nperseg=nperseg, max_gap=max_gap,
-                          min_seen_fraction=min_seen_fraction)
+                          min_seen_fraction=min_seen_fraction, skip=skip)
+
+
+def _skip_start(arrays: TrackArrays, skip: float) -> tuple[TrackArrays, int]:
+    """The frames from ``time[0] + skip`` on, and how many were dropped."""
+    if not (np.isfinite(skip) and skip >= 0):
+        raise ParameterError(f"skip must be a duration >= 0 (units of the table's time), got {skip}")
+    if skip == 0:
+        return arrays, 0
+    keep = arrays.time >= arrays.time[0] + skip
+    if keep.sum() < 2:
+        raise ParameterError(f"skip = {skip:g} drops the whole record (it spans {arrays.time[-1] - arrays.time[0]:g} "
+                             "units of time); skip less")
+    return dataclasses.replace(arrays, frames=arrays.frames[keep], time=arrays.time[keep],
+                               positions=arrays.positions[keep], theta=arrays.theta[keep],
+                               present=arrays.present[keep]), int((~keep).sum())
 
 
 def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, nperseg: int | None = None,
-                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION) -> Analysis:
+                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION,
+                   skip: float = 0.0) -> Analysis:
     """:func:`analyze_tracks` of a tracks table already on its frame grid (same parameters)."""
+    arrays, n_skipped = _skip_start(arrays, skip)
     meta = arrays.metadata
     width_, length_ = meta.structure.width, meta.structure.length
     n = width_ * length_
@@ -199,10 +225,9 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
     start, stop = longest_finite_run(perp_f)
     seg_perp, seg_par = perp_f[start:stop], par_f[start:stop]
     fs = meta.fps
-    psd_result = welch_psd(seg_perp, fs=fs, nperseg=nperseg)
-    peak = find_peak(psd_result.frequency, psd_result.psd)
     increments = np.angle(np.exp(1j * np.diff(theta[start:stop], axis=0)))
-    regime = regime_label(seg_perp, n_nodes=n, peak=peak, angular_increments=increments)
+    regime = classify_regime(seg_perp, fs=fs, n_nodes=n, nperseg=nperseg, angular_increments=increments)
+    psd_result, peak = regime.psd, regime.peak
 
     time_unit = TIME_UNIT_NAMES[meta.time_unit]
     n_frames_total = len(frames)
@@ -216,7 +241,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
         "peak_width": peak.width, "peak_angular_width": None if peak.width is None else 2 * np.pi * peak.width,
         "peak_prominence": peak.prominence, "peak_reason": peak.reason,
         "frequency_unit": f"cycles per {time_unit}", "angular_frequency_unit": f"rad per {time_unit}",
-        **regime,
+        **regime.summary,
         "psd_window": psd_result.window, "psd_nperseg": psd_result.nperseg,
         "psd_noverlap": psd_result.noverlap, "psd_n_segments": psd_result.n_segments,
         "psd_detrend": psd_result.detrend, "psd_sampling_rate": fs,
@@ -228,6 +253,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
         "lattice_residual_rms": frame.residual_rms,
         "reference_source": "given" if reference is not None else "fitted to the median positions",
         "n_frames_total": n_frames_total,
+        "skipped_time": float(skip), "n_frames_skipped": n_skipped,
         "n_frames_absent": int((~arrays.present).sum()),
         "n_missing_detections": int((~seen).sum()),
         "n_frames_dropped": int((~kept).sum()),

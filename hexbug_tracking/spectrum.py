@@ -4,7 +4,10 @@
   one-sided density) with the window and segment length it used.
 - :func:`find_peak`: the largest interior peak with the width of a Gaussian fitted around it, or
   the reason why there is none ("no peak" when the spectrum is largest at the lowest frequencies).
-- :func:`regime_label`: disordered / frozen-polarized / oscillating, with the numbers that decided.
+- :func:`find_hump`: the centre of a broad hump (a peak spread over many bins of a noisy spectrum),
+  from a log-parabola fitted over the hump of the spectrum smoothed in log frequency.
+
+The regime label built on them is in :mod:`hexbug_tracking.regime`.
 
 All inputs must be gap-free (no NaN): :func:`hexbug_tracking.analysis.analyze_tracks` builds
 such a series from tracks with missing detections.
@@ -21,18 +24,15 @@ from scipy.optimize import OptimizeWarning, curve_fit
 
 from .errors import ParameterError
 
-__all__ = ["PSDResult", "PeakResult", "welch_psd", "find_peak", "regime_label",
-           "integrated_autocorrelation_time", "count_reversals",
-           "PEAK_MIN_PROMINENCE", "ORDER_SIGMAS", "ORDER_MIN_RATIO", "MIN_REVERSALS"]
+__all__ = ["PSDResult", "PeakResult", "welch_psd", "find_peak", "find_hump", "PEAK_MIN_PROMINENCE",
+           "HUMP_SMOOTHING", "HUMP_MIN_PROMINENCE"]
 
 #: A peak must stand this many times above the mean spectrum below half its frequency.
 PEAK_MIN_PROMINENCE = 4.0
-#: "Ordered" when rms M_perp exceeds the random level 1/sqrt(2N) by this many sampling errors ...
-ORDER_SIGMAS = 3.0
-#: ... and by at least this factor (i.e. <M_perp^2> at least twice the random value).
-ORDER_MIN_RATIO = np.sqrt(2.0)
-#: An ordered series with a spectral peak oscillates when M_perp reverses at least this often.
-MIN_REVERSALS = 2
+#: Width (standard deviation, in ln f) of the Gaussian that smooths a spectrum before its hump is sought.
+HUMP_SMOOTHING = 0.1
+#: A hump must stand this many times above the smoothed spectrum's lowest value below it.
+HUMP_MIN_PROMINENCE = 1.5
 
 
 @dataclass(frozen=True)
@@ -230,98 +230,84 @@ def _is_constant(x) -> bool:
     return bool(np.ptp(x) <= 1e-12 * max(float(np.max(np.abs(x))), np.finfo(float).tiny))
 
 
-def integrated_autocorrelation_time(x) -> float:
-    """Integrated autocorrelation time ``1 + 2 sum rho(lag)`` in samples (sum up to the first
-    lag where the autocorrelation is not positive); 1 for a constant series."""
-    x = np.asarray(x, dtype=float)
-    if len(x) < 3 or _is_constant(x):
-        return 1.0
-    x = x - x.mean()
-    var = float(np.dot(x, x))
-    n = len(x)
-    spec = np.fft.rfft(x, 2 * n)
-    acf = np.fft.irfft(spec * np.conj(spec))[: n // 2] / var
-    nonpos = np.flatnonzero(acf[1:] <= 0)
-    stop = 1 + (int(nonpos[0]) if len(nonpos) else len(acf) - 1)
-    return float(max(1.0, 1.0 + 2.0 * np.sum(acf[1:stop])))
+def find_hump(frequency, psd, *, smoothing: float = HUMP_SMOOTHING,
+              min_prominence: float = HUMP_MIN_PROMINENCE) -> PeakResult:
+    """Centre of the broad hump of a noisy spectrum: a log-parabola fitted over the smoothed hump.
 
-
-def count_reversals(x, threshold: float) -> int:
-    """Number of sign reversals of ``x`` with hysteresis: a reversal is counted when ``x`` goes
-    from above ``+threshold`` to below ``-threshold`` or back."""
-    state = 0
-    count = 0
-    for v in np.asarray(x, dtype=float):
-        s = 1 if v > threshold else (-1 if v < -threshold else 0)
-        if s and s != state:
-            if state:
-                count += 1
-            state = s
-    return count
-
-
-def regime_label(m_perp, *, n_nodes: int, peak: PeakResult, angular_increments=None) -> dict:
-    """Regime of the ladder from its transverse polarization, with the numbers that decided it.
-
-    - **disordered**: ``rms(M_perp)`` is not clearly above the random level ``1/sqrt(2N)``: not by
-      ``ORDER_SIGMAS`` sampling errors ``1/sqrt(2N) / sqrt(2 n_eff)`` (``n_eff`` = frames over the
-      integrated autocorrelation time) or not by the factor ``ORDER_MIN_RATIO``;
-    - **oscillating**: ordered, the spectrum has a peak, and ``M_perp`` reverses at least
-      ``MIN_REVERSALS`` times (hysteresis at ``+-1/sqrt(2N)``);
-    - **frozen-polarized**: ordered without an oscillation; ``angular_increment_rms`` (rad per
-      frame) and ``n_reversals`` say how much the polarities still move.
+    A long Welch segment resolves a broad spectral hump into many noisy bins, and the largest bin
+    (:func:`find_peak`) is then a spike somewhere on it. Here the spectrum is first averaged in
+    cells of ``smoothing / 3`` in ``ln f`` (each cell weighs the same, however many bins it holds)
+    and smoothed by a Gaussian of standard deviation ``smoothing`` in ``ln f``; the hump is the
+    largest interior maximum of that curve, if it stands at least ``min_prominence`` times above the
+    lowest smoothed value at lower frequencies; its centre is the vertex of the parabola
+    ``ln S = a + b ln f + c (ln f)^2`` fitted to the (unsmoothed) cell means over the half-maximum
+    region of the smoothed hump. The constant bias of ``ln`` of a periodogram does not move the vertex.
 
     Parameters
     ----------
-    m_perp : (T,) float array
-        Gap-free transverse polarization.
-    n_nodes : int
-    peak : PeakResult
-    angular_increments : (T-1, N) float array, optional
-        Frame-to-frame polarity increments wrapped to (-pi, pi], radians; NaN allowed (ignored).
+    frequency, psd : (F,) float arrays
+        A spectrum (e.g. from :func:`welch_psd`); zero frequencies and bins are ignored.
+    smoothing : float
+        Gaussian width in ``ln f`` (0.1: 10 % of the frequency).
+    min_prominence : float
 
     Returns
     -------
-    dict
-        ``regime``, ``regime_reason``, ``ordered``, ``random_level``, ``rms_sampling_error``,
-        ``order_threshold``, ``autocorrelation_time_frames``, ``n_effective``, ``n_reversals``,
-        ``angular_increment_rms`` (None when no increment is known).
+    PeakResult
+        ``frequency`` the vertex, ``width`` ``f0 sigma`` with ``sigma = sqrt(-1 / (2 c))`` the
+        log-normal width of the fitted hump, ``bin_frequency`` the maximum of the smoothed curve,
+        ``prominence`` as above; ``frequency is None`` (with the reason) without a hump.
 
     Examples
     --------
     >>> import numpy as np
-    >>> rng = np.random.default_rng(1)
-    >>> m_perp = rng.normal(0, 1 / np.sqrt(48), 2000)  # independent random polarities, N = 24
-    >>> psd = welch_psd(m_perp, fs=1.0)
-    >>> regime_label(m_perp, n_nodes=24, peak=find_peak(psd.frequency, psd.psd))["regime"]
-    'disordered'
+    >>> f = np.linspace(0.0, 2.0, 40001)
+    >>> spectrum = np.exp(-0.5 * (np.log(np.maximum(f, 1e-9) / 0.3) / 0.4) ** 2) + 0.05  # hump at 0.3
+    >>> noisy = spectrum * np.random.default_rng(0).chisquare(4, f.size) / 4   # a noisy periodogram
+    >>> hump = find_hump(f, noisy)
+    >>> bool(hump), round(hump.frequency, 2), round(float(f[1 + np.argmax(noisy[1:])]), 2) != 0.3
+    (True, 0.3, True)
     """
-    m = np.asarray(m_perp, dtype=float)
-    level = 1.0 / np.sqrt(2 * n_nodes)
-    rms = float(np.sqrt(np.mean(m ** 2)))
-    tau = integrated_autocorrelation_time(m)
-    n_eff = max(1.0, len(m) / tau)
-    err = level / np.sqrt(2 * n_eff)
-    threshold = max(level + ORDER_SIGMAS * err, ORDER_MIN_RATIO * level)
-    ordered = rms > threshold
-    reversals = count_reversals(m, level)
-    inc_rms = None
-    if angular_increments is not None:
-        inc = np.asarray(angular_increments, dtype=float)
-        inc = inc[np.isfinite(inc)]
-        inc_rms = float(np.sqrt(np.mean(inc ** 2))) if inc.size else None
-    if not ordered:
-        regime = "disordered"
-        reason = f"rms M_perp = {rms:.3f} is not above the random level {level:.3f} (threshold {threshold:.3f})"
-    elif peak and reversals >= MIN_REVERSALS:
-        regime = "oscillating"
-        reason = (f"rms M_perp = {rms:.3f} > {threshold:.3f}, spectral peak at {peak.frequency:.4g} "
-                  f"(prominence {peak.prominence:.1f}), {reversals} reversals")
+    f = np.asarray(frequency, dtype=float)
+    p = np.asarray(psd, dtype=float)
+    keep = np.isfinite(f) & np.isfinite(p) & (f > 0) & (p > 0)
+    if keep.sum() < 8:
+        return PeakResult(None, None, None, None, None, "spectrum too short (fewer than 8 positive bins)")
+    if not (np.isfinite(smoothing) and smoothing > 0):
+        raise ParameterError(f"the hump smoothing must be a positive width in ln f, got {smoothing}")
+    x, y = np.log(f[keep]), np.log(p[keep])
+    step = smoothing / 3.0
+    cell = np.floor((x - x[0]) / step).astype(np.int64)
+    counts = np.bincount(cell)
+    used = counts > 0
+    xm = np.bincount(cell, x)[used] / counts[used]
+    ym = np.bincount(cell, y)[used] / counts[used]
+    if len(xm) < 5:
+        return PeakResult(None, None, None, None, None, "spectrum too short for its hump (fewer than 5 cells)")
+    with np.errstate(under="ignore"):
+        kernel = np.exp(-0.5 * ((xm[:, None] - xm[None, :]) / smoothing) ** 2)
+    ys = kernel @ ym / kernel.sum(axis=1)
+    k = 1 + int(np.argmax(ys[1:-1]))
+    prominence = float(np.exp(ys[k] - ys[:k + 1].min()))
+    if prominence < min_prominence:
+        return PeakResult(None, None, None, float(np.exp(xm[k])), prominence,
+                          f"no hump: the smoothed spectrum rises only {prominence:.2f} x above its minimum below "
+                          f"{np.exp(xm[k]):.4g} (< {min_prominence}); it is largest at low frequencies")
+    half = ys[k] - np.log(2.0)
+    lo, hi = k, k
+    while lo > 0 and ys[lo - 1] >= half:
+        lo -= 1
+    while hi < len(ys) - 1 and ys[hi + 1] >= half:
+        hi += 1
+    lo, hi = max(0, min(lo, k - 2)), min(len(ys) - 1, max(hi, k + 2))
+    c2, c1, _ = np.polyfit(xm[lo:hi + 1], ym[lo:hi + 1], 2)
+    vertex = -c1 / (2 * c2) if c2 < 0 else np.nan
+    if np.isfinite(vertex) and xm[lo] <= vertex <= xm[hi]:
+        centre, sigma = float(np.exp(vertex)), float(np.sqrt(-1.0 / (2 * c2)))
+        reason = (f"hump: log-parabola fitted over {hi - lo + 1} cells ({np.exp(xm[lo]):.3g} .. {np.exp(xm[hi]):.3g}) "
+                  f"of the spectrum smoothed over {smoothing:g} in ln f")
+        width = centre * sigma
     else:
-        regime = "frozen-polarized"
-        why = "no spectral peak" if not peak else f"only {reversals} reversals"
-        reason = f"rms M_perp = {rms:.3f} > {threshold:.3f}, {why}"
-    return {"regime": regime, "regime_reason": reason, "ordered": bool(ordered), "random_level": level,
-            "rms_sampling_error": float(err), "order_threshold": float(threshold),
-            "autocorrelation_time_frames": tau, "n_effective": float(n_eff), "n_reversals": int(reversals),
-            "angular_increment_rms": inc_rms}
+        centre, width = float(np.exp(xm[k])), None
+        reason = "hump: the log-parabola has no maximum inside the hump; the smoothed maximum is reported"
+    return PeakResult(centre, 2 * np.pi * centre, width, float(np.exp(xm[k])), prominence, reason)

@@ -12,7 +12,8 @@ from hexbug_tracking.geometry import displacements, lattice_frame, polarity_comp
 from hexbug_tracking.io.tracks import validate_tracks
 from hexbug_tracking.lattice import Ladder, normal_modes
 from hexbug_tracking.observables import fill_short_gaps, mode_projections, polarizations
-from hexbug_tracking.spectrum import count_reversals, find_peak, integrated_autocorrelation_time, welch_psd
+from hexbug_tracking.regime import count_reversals, integrated_autocorrelation_time
+from hexbug_tracking.spectrum import find_peak, welch_psd
 
 
 def _frame_vectors(rot_deg):

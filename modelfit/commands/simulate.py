@@ -12,8 +12,9 @@ HELP = "simulate the model ladder (eq. N_harmonic_approx) and write a tracks tab
 DESCRIPTION = ("Integrate du/dt = Pi n - M u, dtheta/dt = n_perp . du/dt + sqrt(2D) xi on a W x L ladder (model "
                "units: time gamma/k, length l_a; lattice spacing 10 l_a) from u = 0 and random orientations, and "
                "write the trajectory as a tracks table (model units, exact reference positions in the metadata) that "
-               "'hexbug analyze' reads. With --replicas R > 1, one file per replica: OUT_r000.parquet, "
-               "OUT_r001.parquet, ... (replica r uses stream r of SeedSequence(seed).spawn(R)).")
+               "'hexbug analyze' reads; --burn-in T drops a start-up transient. With --replicas R > 1, one file per "
+               "replica: OUT_r000.parquet, OUT_r001.parquet, ... (replica r uses stream r of "
+               "SeedSequence(seed).spawn(R)).")
 
 
 def add_arguments(p) -> None:
@@ -30,7 +31,10 @@ def add_arguments(p) -> None:
     p.add_argument("--pi", type=float, required=True, help="elasto-active coupling Pi = l_e / l_a")
     p.add_argument("--noise", type=float, required=True, help="angular noise D (0: deterministic)")
     p.add_argument("--dt", type=float, default=DEFAULT_DT, help=f"time step in gamma/k (default {DEFAULT_DT:g})")
-    p.add_argument("--steps", type=int, required=True, help="number of time steps")
+    p.add_argument("--steps", type=int, required=True, help="number of time steps written")
+    p.add_argument("--burn-in", type=float, default=0.0, metavar="T",
+                   help="first integrate T units of model time (gamma/k) and drop them: a start-up transient; the "
+                        "written times start at T (default 0)")
     p.add_argument("--save-every", type=int, default=1, help="write every K-th step (default 1)")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: fresh entropy)")
     p.add_argument("--replicas", type=int, default=None, help="number of independent replicas")
@@ -60,9 +64,10 @@ def main(args) -> None:
     traj = simulate_ladder(network, pi=args.pi, noise=args.noise, dt=args.dt, n_steps=args.steps,
                            save_every=args.save_every, seed=args.seed, integrator=args.integrator,
                            replicas=args.replicas if (args.replicas or 1) > 1 else None,
-                           nonlinear=args.nonlinear, progress=long_run)
+                           nonlinear=args.nonlinear, progress=long_run, burn_in=round(args.burn_in / args.dt))
     n_rep = traj.n_runs or 1
     for r in range(n_rep):
         table = trajectory_to_tracks(traj, network, px_per_la=args.px_per_la, run=r if traj.n_runs else None)
         out = write_tracks(table, replica_path(args.output, r, n_rep))
-        print(f"wrote {out} ({len(traj.t)} frames of {network.n_nodes} nodes, t = 0 .. {traj.t[-1]:g} gamma/k)")
+        print(f"wrote {out} ({len(traj.t)} frames of {network.n_nodes} nodes, t = {traj.t[0]:g} .. {traj.t[-1]:g} "
+              "gamma/k)")

@@ -244,7 +244,8 @@ def _initial_state(network, rng, theta0, u0, r):
 
 def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: float = DEFAULT_DT, save_every: int = 1,
                     seed=None, integrator: str = "euler", theta0=None, u0=None, replicas: int | None = None,
-                    engine: str = "auto", nonlinear: bool = False, pinned=None, progress: bool = False) -> Trajectory:
+                    engine: str = "auto", nonlinear: bool = False, pinned=None, progress: bool = False,
+                    burn_in: int = 0) -> Trajectory:
     """Integrate ``eq:N_harmonic_approx`` on a spring network.
 
     Parameters
@@ -281,6 +282,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
         Nodes held at ``u = 0``.
     progress : bool
         Show a progress bar.
+    burn_in : int
+        Steps integrated from the initial state before the first stored one (a start-up transient,
+        not stored); the stored times then start at ``t[0] = burn_in * dt``.
 
     Returns
     -------
@@ -319,6 +323,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
         raise ParameterError(f"n_steps ({n_steps}) must be a multiple of save_every ({save_every})")
     if replicas is not None and int(replicas) < 1:
         raise ParameterError(f"replicas must be >= 1, got {replicas}")
+    burn_in = int(burn_in)
+    if burn_in < 0:
+        raise ParameterError(f"burn_in must be >= 0 steps, got {burn_in}")
     pi_arr, noise_arr = _as_runs(pi, noise)
     single = replicas is None and np.ndim(pi) == 0 and np.ndim(noise) == 0
     n_rep = 1 if replicas is None else int(replicas)
@@ -346,7 +353,7 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     chunk_frames = max(1, (n_frames - 1) // 100) if progress else n_frames - 1
     bar = None
     if progress:
-        bar = progress_bar(total=n_runs * n_steps, desc="simulate", unit="step", unit_scale=True)
+        bar = progress_bar(total=n_runs * (burn_in + n_steps), desc="simulate", unit="step", unit_scale=True)
     try:
         for r in range(n_runs):
             u, theta = _initial_state(network, rngs[r], theta0, u0, r)
@@ -354,10 +361,17 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
             out_theta[r, 0] = wrap_angle(theta)
             sigma = float(np.sqrt(2.0 * noise_runs[r] * dt))
             state = np.column_stack([np.cos(theta), np.sin(theta)]) if engine == "numba" else theta.copy()
+            run = _kernels.run_numba if engine == "numba" else _kernels.run_numpy
+            if burn_in:  # the transient: one save at its end, into a scratch pair of frames
+                scratch_u, scratch_theta = np.empty((2, n, 2)), np.empty((2, n))
+                run(u, state, burn_in, burn_in, scratch_u, scratch_theta, 0, dt=dt, pi=float(pi_runs[r]),
+                    sigma=sigma, rng=rngs[r], heun=integrator == "heun", forces=forces)
+                out_u[r, 0], out_theta[r, 0] = scratch_u[1], scratch_theta[1]
+                if bar is not None:
+                    bar.update(burn_in)
             done = 0
             while done < n_frames - 1:
                 frames = min(chunk_frames, n_frames - 1 - done)
-                run = _kernels.run_numba if engine == "numba" else _kernels.run_numpy
                 run(u, state, frames * save_every, save_every, out_u[r], out_theta[r], done, dt=dt,
                     pi=float(pi_runs[r]), sigma=sigma, rng=rngs[r], heun=integrator == "heun", forces=forces)
                 done += frames
@@ -368,8 +382,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     finally:
         if bar is not None:
             bar.close()
-    t = np.arange(n_frames) * (save_every * dt)
+    t = (np.arange(n_frames) + burn_in / save_every) * (save_every * dt)
     params = {"pi": pi_runs.tolist(), "noise": noise_runs.tolist(), "dt": float(dt), "n_steps": n_steps,
+              "burn_in": burn_in,
               "save_every": save_every, "integrator": integrator, "engine": engine,
               "seed": seed if isinstance(seed, (int, type(None))) else repr(seed), "nonlinear": bool(nonlinear),
               "pinned": None if pinned is None else pinned.tolist(), "replicas": replicas,

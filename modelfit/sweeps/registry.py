@@ -1,6 +1,6 @@
 """The models a sweep can run, by name: what a task simulates, its structure keys and grid keys.
 
-The bundled models (``ladder``, ``rail``, ``cg_mode``; their tasks in :mod:`modelfit.sweeps.tasks`)
+The bundled models (``ladder``, ``ladder_ramp``, ``rail``, ``cg_mode``; their tasks in :mod:`modelfit.sweeps.tasks`)
 are registered here; :func:`register_model` adds another (any module-level callable
 ``task(point, *, seed, run, output) -> dict``).
 """
@@ -12,7 +12,8 @@ from typing import Callable
 
 from hexbug_tracking.lattice import DEFAULT_PRESTRETCH
 
-from .tasks import cg_mode_task, ladder_task, rail_task, resolve_cg_mode, resolve_ladder, resolve_rail
+from .tasks import (cg_mode_task, ladder_ramp_task, ladder_task, rail_task, resolve_cg_mode, resolve_ladder,
+                    resolve_ladder_ramp, resolve_rail)
 
 __all__ = ["ModelSpec", "MODELS", "register_model"]
 
@@ -59,5 +60,8 @@ def register_model(spec: ModelSpec) -> ModelSpec:
 
 register_model(ModelSpec("ladder", ladder_task, grid=("N",), resolve=resolve_ladder,
                          structure={"width": 2, "length": 12, "prestretch": DEFAULT_PRESTRETCH}))
+register_model(ModelSpec("ladder_ramp", ladder_ramp_task, grid=("D",), resolve=resolve_ladder_ramp, needs_pi=False,
+                         structure={"width": 2, "length": 12, "prestretch": DEFAULT_PRESTRETCH, "ramp_from": 1.0,
+                                    "ramp_to": 4.0, "ramp_points": 13}))
 register_model(ModelSpec("rail", rail_task, structure={"omega2": 1.0}, resolve=resolve_rail))
 register_model(ModelSpec("cg_mode", cg_mode_task, structure={"omega2": 1.0}, resolve=resolve_cg_mode))

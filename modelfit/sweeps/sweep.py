@@ -32,7 +32,8 @@ Pi_c = 2 (omega_1^2 + D)) and ``D``, plus model keys (``N`` for the ladder); ``[
 engine); ``[output]`` :data:`OUTPUT_DEFAULTS` (``spectrum``: Welch spectrum of M_perp or m;
 ``segment``: Welch segment in model time, 0 = automatic; ``spectrum_fmax``: keep the stored
 spectrum up to this frequency only, 0 = all (the peak is found on the whole spectrum); ``modes``: mean squared polarity
-projections on all modes; ``density``, ``density_bins``: histogram of theta (rail);
+projections on all modes; ``density``, ``density_bins``: histogram of theta (rail); ``phase_density``: the
+joint histogram of (v, theta) (rail);
 ``timeseries``, ``timeseries_every``: thinned series; ``trajectory``: the whole thinned
 trajectory, only when asked). Every bad key or value raises :class:`ParameterError` naming it.
 
@@ -81,7 +82,7 @@ RUN_DEFAULTS = {"dt": 1e-2, "duration": 1000.0, "transient": 0.0, "save_every": 
                 "engine": "auto"}
 #: Defaults of the ``[output]`` table: which curves a task ships back besides its observables.
 OUTPUT_DEFAULTS = {"spectrum": True, "segment": 0.0, "spectrum_fmax": 0.0, "modes": False, "density": False, "density_bins": 90,
-                   "timeseries": False, "timeseries_every": 1, "trajectory": False}
+                   "phase_density": False, "timeseries": False, "timeseries_every": 1, "trajectory": False}
 _SECTIONS = ("sweep", "structure", "grid", "run", "output")
 _SWEEP_KEYS = ("model", "seed", "replicas", "name", "description", "retries")
 #: Mutually exclusive ways of giving the activity: Pi itself, Pi / omega_1^2, (Pi - Pi_c) / omega_1^2

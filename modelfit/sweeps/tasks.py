@@ -18,6 +18,10 @@ Bundled models (registered in :data:`modelfit.sweeps.registry.MODELS`):
 ``rail``
     The particle on a rail, ``eq:SP_rail_noise`` (:func:`modelfit.model.rail.simulate_rail`), structure
     ``omega2`` (= omega_1^2); polarization ``m = cos(theta)``.
+``ladder_ramp``
+    A quasi-static ramp of the ladder's activity, up then down (:func:`ladder_ramp_task`): structure
+    ``width``, ``length``, ``prestretch`` and the ramp ``ramp_from``, ``ramp_to`` (Pi / omega_1^2)
+    in ``ramp_points`` steps; grid ``D``. Each step starts from the final state of the previous one.
 ``cg_mode``
     The deterministic coarse-grained lowest mode, ``eq:toy_model_1mode``
     (:func:`modelfit.model.rail.coarse_mode_limit_cycle` for the limit cycle amplitude and frequency,
@@ -34,13 +38,14 @@ from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.geometry import polarity_components
 from hexbug_tracking.lattice import Ladder, normal_modes
 from hexbug_tracking.observables import mode_projections, polarizations
-from hexbug_tracking.spectrum import find_peak, regime_label, welch_psd
+from hexbug_tracking.regime import classify_regime, dwell_times
+from hexbug_tracking.spectrum import find_hump, find_peak, welch_psd
 
 from ..model.rail import coarse_mode_limit_cycle, integrate_coarse_mode, simulate_rail
 from ..model.simulate import simulate_ladder
 
-__all__ = ["ladder_task", "rail_task", "cg_mode_task", "resolve_ladder", "resolve_rail", "resolve_cg_mode",
-           "ladder_omega2", "spectrum_observables"]
+__all__ = ["ladder_task", "ladder_ramp_task", "rail_task", "cg_mode_task", "resolve_ladder", "resolve_ladder_ramp",
+           "resolve_rail", "resolve_cg_mode", "ladder_omega2", "spectrum_observables"]
 
 
 # ----------------------------------------------------------------------------- shared reductions
@@ -65,15 +70,20 @@ def spectrum_observables(x, *, sample_dt: float, segment: float = 0.0, prefix: s
     -------
     observables : dict
         ``peak_frequency`` (cycles per model time unit, NaN without a peak), ``peak_width``
-        (Gaussian sigma), ``peak_prominence``, ``psd_resolution``.
+        (Gaussian sigma), ``peak_prominence`` (:func:`~hexbug_tracking.spectrum.find_peak`);
+        ``hump_frequency``, ``hump_width``, ``hump_prominence``
+        (:func:`~hexbug_tracking.spectrum.find_hump`: the centre of the broad hump, robust to the
+        noise of a finely resolved spectrum); ``psd_resolution``.
     curve : dict
         ``frequency`` (F,), ``psd`` (F,).
     """
     nperseg = None if not segment else min(len(x), max(8, int(round(segment / sample_dt))))
     psd = welch_psd(np.asarray(x, dtype=float), fs=1.0 / sample_dt, nperseg=nperseg)
-    peak = find_peak(psd.frequency, psd.psd)
-    obs = {f"{prefix}peak_frequency": _none_to_nan(peak.frequency), f"{prefix}peak_width": _none_to_nan(peak.width),
-           f"{prefix}peak_prominence": _none_to_nan(peak.prominence), f"{prefix}psd_resolution": psd.resolution}
+    obs = {f"{prefix}psd_resolution": psd.resolution}
+    for name, found in (("peak", find_peak(psd.frequency, psd.psd)), ("hump", find_hump(psd.frequency, psd.psd))):
+        obs.update({f"{prefix}{name}_frequency": _none_to_nan(found.frequency),
+                    f"{prefix}{name}_width": _none_to_nan(found.width),
+                    f"{prefix}{name}_prominence": _none_to_nan(found.prominence)})
     return obs, {"frequency": psd.frequency, "psd": psd.psd}
 
 
@@ -140,22 +150,34 @@ def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     """Simulate one active ladder (``eq:N_harmonic_approx``) and reduce it to observables.
 
     Observables: ``rms_M_perp``, ``rms_M_par``, ``mean_M_perp``, ``mean_abs_M_perp``,
-    ``a1_ms`` (``<a_1^2>`` of the polarity on the lowest mode), the spectral peak of ``M_perp``,
-    ``regime`` and ``n_reversals``. Curves: ``spectrum`` (of ``M_perp``), ``modes`` (index,
-    omega2, kind, polarity_ms) if ``output.modes``, ``timeseries`` (t, M_par, M_perp) if asked.
+    ``a1_ms`` (``<a_1^2>`` of the polarity on the lowest mode), the spectral peak and hump of
+    ``M_perp`` (:func:`spectrum_observables`), the ``regime`` of
+    :func:`hexbug_tracking.regime.classify_regime` with its reversal statistics (``n_reversals``,
+    ``dwell_time_mean``, ``dwell_time_cv``, ...). Curves: ``spectrum`` (of ``M_perp``), ``modes``
+    (index, omega2, kind, polarity_ms) if ``output.modes``, ``timeseries`` (t, M_par, M_perp) if asked.
     """
     network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"])
     n_transient, n_total = _steps(run)
-    n_total = -(-n_total // run["save_every"]) * run["save_every"]  # whole saved samples
-    traj = simulate_ladder(network, pi=point["Pi"], noise=point["D"], dt=run["dt"], n_steps=n_total,
-                           save_every=run["save_every"], seed=seed, integrator=run["integrator"],
-                           engine=run["engine"])
-    keep = np.arange(len(traj.t)) * run["save_every"] >= n_transient
-    t, theta = traj.t[keep], traj.theta[keep]
+    every = run["save_every"]
+    n_record = -(-(n_total - n_transient) // every) * every  # whole saved samples
+    traj = simulate_ladder(network, pi=point["Pi"], noise=point["D"], dt=run["dt"], n_steps=n_record,
+                           save_every=every, seed=seed, integrator=run["integrator"], engine=run["engine"],
+                           burn_in=n_transient)
+    obs, curves = _ladder_observables(traj.t, traj.theta, network, sample_dt=run["dt"] * every, output=output)
+    if output["trajectory"]:
+        step = output["timeseries_every"]
+        t, n = traj.t[::step], network.n_nodes
+        curves["trajectory"] = {"t": np.repeat(t, n), "node": np.tile(np.arange(n), len(t)),
+                                "ux": traj.u[::step, :, 0].ravel(), "uy": traj.u[::step, :, 1].ravel(),
+                                "theta": traj.theta[::step].ravel()}
+    return {"observables": obs, "curves": curves}
+
+
+def _ladder_observables(t, theta, network, *, sample_dt: float, output: dict) -> tuple[dict, dict]:
+    """The observables and curves of :func:`ladder_task` from a stored run ``theta`` (T, N)."""
     comp = polarity_components(theta, np.array([1.0, 0.0]), np.array([0.0, 1.0]))  # (T, N, 2): model frame
     m_par, m_perp = polarizations(theta)
     n = network.n_nodes
-    sample_dt = run["dt"] * run["save_every"]
     obs = {"rms_M_perp": float(np.sqrt(np.mean(m_perp ** 2))), "rms_M_par": float(np.sqrt(np.mean(m_par ** 2))),
            "mean_M_perp": float(np.mean(m_perp)), "mean_abs_M_perp": float(np.mean(np.abs(m_perp))),
            "random_level": 1.0 / np.sqrt(2 * n), "n_samples": int(len(t))}
@@ -164,25 +186,79 @@ def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     power = np.mean(mode_projections(comp, modes.vectors) ** 2, axis=0)
     obs["a1_ms"] = float(power[0])
     if output["modes"]:
-        curves["modes"] = {"index": np.arange(1, len(power) + 1), "omega2": modes.omega2 * point["stiffness"],
+        curves["modes"] = {"index": np.arange(1, len(power) + 1), "omega2": modes.omega2,
                            "kind": modes.kind.astype(str), "polarity_ms": power}
     spec_obs, spec = spectrum_observables(m_perp, sample_dt=sample_dt, segment=output["segment"])
     obs.update(spec_obs)
     if output["spectrum"]:
         curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
-    peak = find_peak(spec["frequency"], spec["psd"])
-    increments = np.angle(np.exp(1j * np.diff(theta, axis=0)))
-    regime = regime_label(m_perp, n_nodes=n, peak=peak, angular_increments=increments)
-    obs.update({"regime": regime["regime"], "n_reversals": regime["n_reversals"], "ordered": regime["ordered"]})
+    regime = classify_regime(m_perp, fs=1.0 / sample_dt, n_nodes=n)
+    obs.update(_regime_observables(regime))
     if output["timeseries"]:
         every = output["timeseries_every"]
         curves["timeseries"] = {"t": t[::every], "M_par": m_par[::every], "M_perp": m_perp[::every]}
-    if output["trajectory"]:
-        every = output["timeseries_every"]
-        curves["trajectory"] = {"t": np.repeat(t[::every], n), "node": np.tile(np.arange(n), len(t[::every])),
-                                "ux": traj.u[keep][::every, :, 0].ravel(), "uy": traj.u[keep][::every, :, 1].ravel(),
-                                "theta": theta[::every].ravel()}
-    return {"observables": obs, "curves": curves}
+    return obs, curves
+
+
+def _regime_observables(regime) -> dict:
+    """The numbers of a :class:`~hexbug_tracking.regime.Regime` a sweep keeps (None as NaN)."""
+    s = regime.summary
+    return {"regime": regime.regime, "ordered": s["ordered"], "n_reversals": s["n_reversals"],
+            **{k: _none_to_nan(s[k]) for k in ("dwell_time_mean", "dwell_time_cv", "dwell_time_cv_error",
+                                                "reversal_frequency")},
+            "regime_peak_frequency": _none_to_nan(regime.peak.frequency),
+            "regime_peak_prominence": _none_to_nan(regime.peak.prominence)}
+
+
+# ----------------------------------------------------------------------------- ladder ramp
+def resolve_ladder_ramp(point: dict) -> dict:
+    """Full parameters of a ramp grid point: the ladder's (at the bottom of the ramp) and the ramp's."""
+    lo, hi, steps = float(point["ramp_from"]), float(point["ramp_to"]), int(point["ramp_points"])
+    if not (0 <= lo < hi) or steps < 2:
+        raise ParameterError(f"a ramp needs 0 <= ramp_from < ramp_to and ramp_points >= 2, got {lo}, {hi}, {steps}")
+    full = resolve_ladder({k: v for k, v in point.items() if k not in ("ramp_from", "ramp_to", "ramp_points")}
+                          | {"Pi_over_omega2": lo})
+    return full | {"ramp_from": lo, "ramp_to": hi, "ramp_points": steps}
+
+
+def ladder_ramp_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
+    """A quasi-static ramp of Pi up and back down; each step starts from the previous step's final state.
+
+    The ``ramp_points`` values ``Pi / omega_1^2`` from ``ramp_from`` to ``ramp_to`` are visited up,
+    then down (the top value twice in a row); step ``k`` integrates ``run.transient`` (dropped) plus
+    ``run.duration`` model time from the final state ``(u, n)`` of step ``k - 1`` with its own noise
+    stream (``SeedSequence(seed).spawn``); the first step starts from u = 0 and random orientations.
+    The ramp rate is ``(ramp_to - ramp_from) / (ramp_points - 1)`` omega_1^2 per
+    ``run.transient + run.duration``.
+
+    Observables: ``ramp_rate`` (omega_1^2 per unit model time), ``step_time``. Curves: ``ramp``
+    (step, direction "up" / "down", Pi_over_omega2, and per step the observables of
+    :func:`ladder_task`: rms_M_perp, mean_abs_M_perp, a1_ms, regime, n_reversals, hump_frequency).
+    """
+    network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"])
+    values = np.linspace(point["ramp_from"], point["ramp_to"], point["ramp_points"])
+    path = np.concatenate([values, values[::-1]])
+    n_transient, n_total = _steps(run)
+    every = run["save_every"]
+    n_record = -(-(n_total - n_transient) // every) * every
+    streams = np.random.SeedSequence(seed).spawn(len(path))
+    theta0 = u0 = None
+    kept = ("rms_M_perp", "mean_abs_M_perp", "a1_ms", "regime", "n_reversals", "hump_frequency")
+    rows = []
+    quiet = {**output, "modes": False, "spectrum": False, "timeseries": False}
+    for k, ratio in enumerate(path):
+        traj = simulate_ladder(network, pi=ratio * point["omega2"], noise=point["D"], dt=run["dt"],
+                               n_steps=n_record, save_every=every, seed=streams[k], integrator=run["integrator"],
+                               engine=run["engine"], burn_in=n_transient, theta0=theta0, u0=u0)
+        theta0 = np.arctan2(traj.n_final[:, 1], traj.n_final[:, 0])
+        u0 = traj.u_final.reshape(-1, 2)
+        obs, _ = _ladder_observables(traj.t, traj.theta, network, sample_dt=run["dt"] * every, output=quiet)
+        rows.append({"step": k, "direction": "up" if k < len(values) else "down", "Pi_over_omega2": float(ratio),
+                     **{key: obs[key] for key in kept}})
+    step_time = (n_transient + n_record) * run["dt"]
+    return {"observables": {"step_time": step_time,
+                            "ramp_rate": float((values[1] - values[0]) / step_time)},
+            "curves": {"ramp": {k: np.asarray([row[k] for row in rows]) for k in rows[0]}}}
 
 
 # ----------------------------------------------------------------------------- rail
@@ -200,8 +276,12 @@ def rail_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     """Simulate the particle on a rail (``eq:SP_rail_noise``) and reduce it.
 
     Observables: ``rms_m`` (``sqrt(<m^2>)``, ``m = cos theta``), ``mean_m``, ``mean_abs_m``, the
-    spectral peak of ``m``. Curves: ``spectrum`` (of ``m``), ``density`` (theta in (-pi, pi],
-    probability density per radian) if ``output.density``, ``timeseries`` (t, u, theta, m).
+    spectral peak and hump of ``m`` (:func:`spectrum_observables`), its reversals between the two
+    sets of fixed points (hysteresis at half ``rms_m``: ``n_reversals``, ``dwell_time_mean``,
+    ``dwell_time_cv``). Curves: ``spectrum`` (of ``m``), ``density`` (theta in (-pi, pi],
+    probability density per radian) if ``output.density``, ``phase_density`` (the joint density of
+    ``v = omega_1^2 u / Pi`` in [-1.05, 1.05] and theta, ``eq:dotvth``, per unit v and radian) if
+    ``output.phase_density``, ``timeseries`` (t, u, theta, m).
     """
     n_transient, n_total = _steps(run)
     traj = simulate_rail(point["Pi"], point["D"], omega1_sq=point["omega2"], dt=run["dt"], steps=n_total,
@@ -214,9 +294,20 @@ def rail_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
            "mean_abs_m": float(np.mean(np.abs(m))), "n_samples": int(len(t))}
     spec_obs, spec = spectrum_observables(m, sample_dt=sample_dt, segment=output["segment"])
     obs.update(spec_obs)
+    dwell = dwell_times(m, threshold=0.5 * obs["rms_m"], fs=1.0 / sample_dt)
+    obs.update({"n_reversals": dwell.n_reversals, "dwell_time_mean": _none_to_nan(dwell.mean),
+                "dwell_time_cv": _none_to_nan(dwell.cv)})
     curves = {}
     if output["spectrum"]:
         curves["spectrum"] = _truncate(spec, output["spectrum_fmax"])
+    if output["phase_density"] and point["Pi"] > 0:
+        bins = output["density_bins"]
+        counts, v_edges, th_edges = np.histogram2d(point["omega2"] * u / point["Pi"], np.angle(np.exp(1j * theta)),
+                                                   bins=(bins // 2, bins), range=((-1.05, 1.05), (-np.pi, np.pi)))
+        area = np.diff(v_edges)[:, None] * np.diff(th_edges)[None, :]
+        vc, thc = np.meshgrid(0.5 * (v_edges[1:] + v_edges[:-1]), 0.5 * (th_edges[1:] + th_edges[:-1]), indexing="ij")
+        curves["phase_density"] = {"v": vc.ravel(), "theta": thc.ravel(),
+                                   "density": (counts / (len(theta) * area)).ravel()}
     if output["density"]:
         wrapped = np.angle(np.exp(1j * theta))
         counts, edges = np.histogram(wrapped, bins=output["density_bins"], range=(-np.pi, np.pi))
