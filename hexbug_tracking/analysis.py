@@ -254,7 +254,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
         "reference_source": "given" if reference is not None else "fitted to the median positions",
         "n_frames_total": n_frames_total,
         "skipped_time": float(skip), "n_frames_skipped": n_skipped,
-        "n_frames_absent": int((~arrays.present).sum()),
+        "n_frames_absent": int((~arrays.present).sum()), "clock": dict(arrays.clock),
         "n_missing_detections": int((~seen).sum()),
         "n_frames_dropped": int((~kept).sum()),
         "min_seen_fraction": min_seen_fraction,

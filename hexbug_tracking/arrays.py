@@ -1,25 +1,37 @@
-"""A tracks table as frame-by-node arrays: the input of the observables and of the fit.
+"""A tracks table as frame-by-node arrays on its clock: the input of the observables and of the fit.
 
-:func:`tracks_to_arrays` puts a (validated) tracks table on the full grid of frames from its first to
-its last: positions ``(T, N, 2)`` and polarities ``(T, N)``, NaN where a node was not seen or a frame
-is absent, with the frame times and the table's metadata. A detection with a position but no
-polarity (or the reverse) counts as not seen. The fit's replicas build the same :class:`TrackArrays`
+:func:`tracks_to_arrays` puts a (validated) tracks table on the regular clock of its frame rate, from
+its first frame to its last: positions ``(T, N, 2)`` and polarities ``(T, N)``, NaN where a node was
+not seen or a slot of the clock has no frame, with the frame times and the table's metadata. A
+detection with a position but no polarity (or the reverse) counts as not seen.
+
+Real clocks are not regular. The slot of each frame is its time in frame intervals (``1 / fps``);
+a camera that drops frames leaves slots without a frame (absent: NaN, which the observables bridge
+or leave out like any missing detection); two frames in one slot (a repeated time stamp), and a
+frame whose measurements repeat the previous frame's exactly (a duplicated image; not looked for in
+exact records such as simulations), are kept once; time stamps off the clock by more than
+``CLOCK_TOLERANCE`` of an interval are an error that says where. Nothing is treated silently as a
+regular interval: :attr:`TrackArrays.clock` counts each case. The fit's replicas build the same :class:`TrackArrays`
 straight from the simulator's arrays, so experiment and model go through the very same code after
 this point.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from .geometry import LatticeFrame, lattice_frame
 from .io.metadata import Metadata
-from .io.tracks import as_tracks, tracks_metadata
+from .errors import TracksFileError
+from .io.tracks import QUALITY_COLUMNS, as_tracks, tracks_metadata
 
-__all__ = ["TrackArrays", "tracks_to_arrays"]
+__all__ = ["TrackArrays", "tracks_to_arrays", "CLOCK_TOLERANCE"]
+
+#: A frame's time may be this fraction of a frame interval off the regular clock.
+CLOCK_TOLERANCE = 0.25
 
 
 @dataclass(frozen=True, eq=False)
@@ -29,7 +41,8 @@ class TrackArrays:
     Attributes
     ----------
     frames : (T,) int array
-        Every frame number from the first to the last of the table.
+        The slots of the clock, numbered like the table's frames on a regular clock (the first
+        frame's number plus the slot).
     time : (T,) float array
         Time of each frame, units of ``metadata.time_unit`` (interpolated for absent frames).
     positions : (T, N, 2) float array
@@ -39,6 +52,12 @@ class TrackArrays:
     present : (T,) bool array
         Whether the table has rows for that frame.
     metadata : Metadata
+    quality : dict of str -> (T, N) float array
+        The optional per-row quality columns the table has (``sigma_xy``, ``sigma_theta``,
+        ``edge_fraction``), NaN where not seen.
+    clock : dict
+        ``regular`` (bool), ``dropped`` (slots without a frame), ``repeated_time`` and
+        ``duplicated_image`` (frames kept once), ``absent`` (slots with no measurement at all).
 
     Examples
     --------
@@ -54,6 +73,8 @@ class TrackArrays:
     theta: np.ndarray
     present: np.ndarray
     metadata: Metadata
+    quality: dict = field(default_factory=dict)
+    clock: dict = field(default_factory=dict)
 
     @property
     def dt(self) -> float:
@@ -93,29 +114,73 @@ def tracks_to_arrays(table: pd.DataFrame) -> TrackArrays:
     >>> import numpy as np
     >>> from hexbug_tracking.io.metadata import Metadata, Structure
     >>> from hexbug_tracking.io.tracks import tracks_from_arrays
-    >>> table = tracks_from_arrays(np.ones((4, 3, 2)), np.zeros((4, 3)), Metadata(Structure(1, 3), fps=2.0))
+    >>> rng = np.random.default_rng(0)
+    >>> table = tracks_from_arrays(rng.normal(size=(4, 3, 2)), rng.uniform(-3, 3, (4, 3)),
+    ...                            Metadata(Structure(1, 3), fps=2.0))
     >>> arrays = tracks_to_arrays(table[table["frame"] != 2])
-    >>> arrays.positions.shape, arrays.present.tolist(), arrays.time.tolist(), arrays.dt
-    ((4, 3, 2), [True, True, False, True], [0.0, 0.5, 1.0, 1.5], 0.5)
+    >>> arrays.positions.shape, arrays.present.tolist(), arrays.time.tolist(), arrays.clock["dropped"]
+    ((4, 3, 2), [True, True, False, True], [0.0, 0.5, 1.0, 1.5], 1)
     """
     table = as_tracks(table)
     meta = tracks_metadata(table)
     n = meta.structure.n_nodes
     frame_col = table["frame"].to_numpy(np.int64)
     node = table["node"].to_numpy(np.int64)
-    f0, f1 = int(frame_col.min()), int(frame_col.max())
-    frames = np.arange(f0, f1 + 1)
-    idx = frame_col - f0
-    positions = np.full((len(frames), n, 2), np.nan)
-    theta = np.full((len(frames), n), np.nan)
-    positions[idx, node, 0] = table["x"].to_numpy(float)
-    positions[idx, node, 1] = table["y"].to_numpy(float)
-    theta[idx, node] = table["theta"].to_numpy(float)
+    times = table.groupby("frame")["time"].first()
+    table_frames = times.index.to_numpy(np.int64)
+    slot_of, kept, clock = _clock(table_frames, times.to_numpy(float), meta.frame_interval)
+    n_slots = int(slot_of.max()) + 1
+    row_frame = np.searchsorted(table_frames, frame_col)
+    keep = kept[row_frame]
+    idx, node = slot_of[row_frame][keep], node[keep]
+    positions = np.full((n_slots, n, 2), np.nan)
+    theta = np.full((n_slots, n), np.nan)
+    positions[idx, node, 0] = table["x"].to_numpy(float)[keep]
+    positions[idx, node, 1] = table["y"].to_numpy(float)[keep]
+    theta[idx, node] = table["theta"].to_numpy(float)[keep]
     bad = ~(np.isfinite(positions).all(axis=2) & np.isfinite(theta))
     positions[bad] = np.nan
     theta[bad] = np.nan
-    present = np.zeros(len(frames), bool)
+    present = np.zeros(n_slots, bool)
     present[idx] = True
-    times = table.groupby("frame")["time"].first()
-    time = np.interp(frames, times.index.to_numpy(float), times.to_numpy(float))
-    return TrackArrays(frames, time, positions, theta, present, meta)
+    if not meta.is_exact:  # a duplicated image repeats every measurement bit for bit
+        seen = np.isfinite(theta)
+        same = np.zeros(n_slots, bool)
+        same[1:] = (present[1:] & present[:-1] & (seen[1:].sum(axis=1) >= max(1, n // 2))
+                    & np.all((theta[1:] == theta[:-1]) | ~seen[1:], axis=1)
+                    & np.all((positions[1:] == positions[:-1]).all(axis=2) | ~seen[1:], axis=1))
+        positions[same], theta[same], present[same] = np.nan, np.nan, False
+        clock["duplicated_image"] = int(same.sum())
+    clock["absent"] = int((~present).sum())
+    clock["regular"] = not (clock["dropped"] or clock["repeated_time"] or clock.get("duplicated_image"))
+    quality = {}
+    for name in QUALITY_COLUMNS:
+        if name in table.columns:
+            quality[name] = np.full((n_slots, n), np.nan)
+            quality[name][idx, node] = table[name].to_numpy(float)[keep]
+            quality[name][bad | ~present[:, None]] = np.nan
+    slots = np.arange(n_slots)
+    t_kept = times.to_numpy(float)[kept]
+    time = np.interp(slots, slot_of[kept], t_kept)
+    return TrackArrays(int(table_frames[0]) + slots, time, positions, theta, present, meta, quality, clock)
+
+
+def _clock(frames: np.ndarray, times: np.ndarray, dt: float):
+    """Slot of each frame on the regular clock of interval ``dt``, which frames to keep, and the counts."""
+    rel = (times - times[0]) / dt
+    slots = np.rint(rel).astype(np.int64)
+    off = np.abs(rel - slots)
+    if np.any(off > CLOCK_TOLERANCE):
+        k = int(np.argmax(off))
+        raise TracksFileError(f"frame {frames[k]} at time {times[k]:.6g} is {rel[k]:.3f} frame intervals after the first: "
+                              f"the time stamps are off the clock of {1 / dt:.6g} frames per unit time; give the "
+                              "right frame rate (--fps) or resample the tracks onto a regular clock")
+    step = np.diff(slots)
+    if np.any(step < 0):
+        k = int(np.argmax(step < 0)) + 1
+        raise TracksFileError(f"time goes backwards at frame {frames[k]} ({times[k]:.6g} after {times[k - 1]:.6g}): "
+                              "the frames are not in time order")
+    kept = np.r_[True, step > 0]
+    counts = {"repeated_time": int((~kept).sum()), "dropped": int(np.sum(np.maximum(step - 1, 0))),
+              "table_frames": int(len(frames))}
+    return slots, kept, counts

@@ -28,7 +28,7 @@ from .detect.rings import N_ANGLES, RingModel, is_black, to_gray
 from .engine import resolve_engine
 from .errors import ParameterError, VideoError
 from .io.files import atomic_write
-from .io.metadata import Metadata, Structure
+from .io.metadata import Camera, Metadata, Structure, check_exposure
 from .io.tracks import tracks_from_arrays
 from .io.video import FrameSource, TruncatedVideoError, open_source
 from .lattice import DEFAULT_PRESTRETCH
@@ -127,27 +127,28 @@ def _check_options(source, width, length, first, last, chunk, contrast, n_angles
 _MEASURED = ("x", "y", "theta")
 
 
-def _record(frame_idx, res):
-    """One frame's measurements: its number and the (N,) arrays of :data:`_MEASURED`."""
-    return (int(frame_idx), *(np.asarray(res[k], float) for k in _MEASURED))
+def _record(frame_idx, time_s, res):
+    """One frame's measurements: its number, its time stamp (s) and the (N,) arrays of :data:`_MEASURED`."""
+    return (int(frame_idx), float(time_s), *(np.asarray(res[k], float) for k in _MEASURED))
 
 
-def _nan_record(frame_idx, n):
+def _nan_record(frame_idx, time_s, n):
     nan = np.full(n, np.nan)
-    return _record(frame_idx, dict.fromkeys(_MEASURED, nan))
+    return _record(frame_idx, time_s, dict.fromkeys(_MEASURED, nan))
 
 
 def _chunk_frame(records) -> pd.DataFrame:
-    """Records as a long table (frame, node, x, y, theta): what a chunk file of a resumable run holds."""
-    n = len(records[0][1])
-    return pd.DataFrame({"frame": np.repeat([r[0] for r in records], n), "node": np.tile(np.arange(n), len(records)),
-                         **{k: np.concatenate([r[1 + j] for r in records]) for j, k in enumerate(_MEASURED)}})
+    """Records as a long table (frame, time, node, x, y, theta): what a chunk file of a resumable run holds."""
+    n = len(records[0][2])
+    return pd.DataFrame({"frame": np.repeat([r[0] for r in records], n), "time": np.repeat([r[1] for r in records], n),
+                         "node": np.tile(np.arange(n), len(records)),
+                         **{k: np.concatenate([r[2 + j] for r in records]) for j, k in enumerate(_MEASURED)}})
 
 
 def _chunk_records(df: pd.DataFrame, n: int) -> list:
-    frames = df["frame"].to_numpy()[::n]
+    frames, times = df["frame"].to_numpy()[::n], df["time"].to_numpy(float)[::n]
     values = [df[k].to_numpy(float).reshape(len(frames), n) for k in _MEASURED]
-    return [(int(f), *(v[i] for v in values)) for i, f in enumerate(frames)]
+    return [(int(f), float(t), *(v[i] for v in values)) for i, (f, t) in enumerate(zip(frames, times))]
 
 
 def _fingerprint(source, opts):
@@ -190,7 +191,8 @@ def summarize(table: pd.DataFrame, *, elapsed: float | None = None) -> dict:
 def track_video(source, *, width: int, length: int, ring_radius_px: float | None = None, contrast: str = "auto",
                 roi=None, marker_color=None, first: int = 0, last: int | None = None, chunk: int = DEFAULT_CHUNK,
                 resume_dir=None, progress: bool = True, fps: float | None = None, n_angles: int = N_ANGLES,
-                iterations: int = 1, prestretch: float = DEFAULT_PRESTRETCH, engine: str = "auto") -> pd.DataFrame:
+                iterations: int = 1, prestretch: float = DEFAULT_PRESTRETCH, exposure: float | None = None,
+                engine: str = "auto") -> pd.DataFrame:
     """Track the rings and Hexbugs of a video of a W x L active ladder.
 
     Parameters
@@ -223,6 +225,9 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         always gets several).
     prestretch : float
         Prestretch of the filmed ladder, stored in the metadata (the video cannot tell it).
+    exposure : float, optional
+        The camera's shutter time as a fraction of the frame interval, stored in the metadata for
+        the fit (None: not known).
     engine : {"auto", "numpy", "numba"}
 
     Returns
@@ -298,21 +303,21 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         bar.update(start - int(first))
         next_frame = start
         finish = dict(src=src, fps=fps_, structure=Structure(int(width), int(length), float(prestretch)), opts=opts,
-                      t_start=t_start)
+                      t_start=t_start, exposure=check_exposure(exposure))
         try:
             for i, frame, gray in frames_iter:
                 if tracker is None:
                     if is_black(frame):
-                        records.append(_nan_record(i, n))
+                        records.append(_nan_record(i, src.frame_time(i), n))
                     else:
                         tracker, model, lattice_info = _initialise(frame, src, width, length, ring_radius_px,
                                                                    contrast, roi, marker_bgr, n_angles, iterations,
                                                                    engine)
                         if resume is not None:
                             _write_manifest(resume, src, opts, model, lattice_info, start_frame=int(first))
-                        records.append(_record(i, tracker.step(frame, gray)))
+                        records.append(_record(i, src.frame_time(i), tracker.step(frame, gray)))
                 else:
-                    records.append(_record(i, tracker.step(frame, gray)))
+                    records.append(_record(i, src.frame_time(i), tracker.step(frame, gray)))
                 next_frame = i + 1
                 bar.update(1)
                 if resume is not None and tracker is not None and (next_frame - int(first)) % chunk == 0:
@@ -372,17 +377,28 @@ def _write_chunk(resume, records, tracker, next_frame):
     atomic_write(resume / f"{name}.parquet", lambda tmp: df.to_parquet(tmp, index=False))
 
 
-def _finish(records, *, src, fps, structure, opts, model, lattice_info, t_start, truncated_at=None):
-    """The tracks table of the records (one per frame), with the tracker's metadata."""
+def _finish(records, *, src, fps, structure, opts, model, lattice_info, t_start, exposure, truncated_at=None):
+    """The tracks table of the records (one per frame), with the tracker's metadata.
+
+    ``time`` holds the frames' own time stamps (a video file's: dropped frames show as gaps, which
+    :func:`~hexbug_tracking.arrays.tracks_to_arrays` finds); the frame rate is the container's, or
+    the time stamps' when the two disagree.
+    """
     records = sorted(records, key=lambda r: r[0])
     frames = np.array([r[0] for r in records], dtype=np.int64)
-    x, y, theta = (np.array([r[1 + j] for r in records]).reshape(len(records), structure.n_nodes)
+    time_s = np.array([r[1] for r in records])
+    x, y, theta = (np.array([r[2 + j] for r in records]).reshape(len(records), structure.n_nodes)
                    for j in range(len(_MEASURED)))
+    summary = {}
+    if len(frames) > 1:
+        step = float(np.median(np.diff(time_s) / np.diff(frames)))
+        if step > 0 and abs(step * fps - 1.0) > 0.01:
+            summary["container_fps"], fps = fps, 1.0 / step
     meta = Metadata(structure=structure, fps=fps, units="px", time_unit="s", source=str(src.path),
-                    producer="hexbug track",
+                    producer="hexbug track", camera=Camera(exposure=exposure),
                     parameters={**opts, "ring_model": asdict(model) if model is not None else None})
-    table = tracks_from_arrays(np.stack([x, y], axis=-1), theta, meta, frames=frames)
-    summary = {**summarize(table, elapsed=time.perf_counter() - t_start), **(lattice_info or {})}
+    table = tracks_from_arrays(np.stack([x, y], axis=-1), theta, meta, frames=frames, time=time_s)
+    summary = {**summarize(table, elapsed=time.perf_counter() - t_start), **(lattice_info or {}), **summary}
     if truncated_at is not None:
         summary["truncated_at"] = int(truncated_at)
     table.attrs["metadata"] = meta.replace(summary=summary)

@@ -78,3 +78,37 @@ def euler_reference(pi, noise, *, frames, save_every, dt=0.01, seed=0):
             us.append(u.reshape(n, 2).copy())
             ths.append(np.angle(np.exp(1j * th)))
     return np.array(us), np.array(ths), dt * save_every
+
+
+def camera_tracks(pi, noise, *, frames, save_every=20, exposure, sigma_px=0.0, body_px=BODY_PX, seed=0,
+                  burn_frames=200, quality_columns=False):
+    """Tracks as a camera records them: each frame the average over its exposure (positions
+    averaged, polarities the direction of their mean), with localization noise of ``sigma_px`` on the
+    positions and ``sqrt(2) sigma_px / body_px`` rad on the angles; pixels at PX_PER_LA, model time.
+    The metadata says what a tracker would: producer "hexbug track", the exposure."""
+    from hexbug_tracking.io.metadata import Camera, Metadata, Structure
+    from hexbug_tracking.io.tracks import tracks_from_arrays
+    from modelfit.model.exposure import exposure_average, exposure_sampling, exposure_windows
+    from modelfit.model.simulate import simulate_ladder
+
+    net = network()
+    if exposure > 0:
+        step, half = exposure_sampling(save_every, exposure, 9)
+    else:
+        step, half = save_every, 0
+    n_steps = save_every * (frames - 1 + burn_frames) + half
+    traj = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=n_steps, save_every=step, seed=seed)
+    index = (burn_frames + np.arange(frames)) * (save_every // step)
+    if half:
+        u, th = exposure_average(traj.u, traj.theta, exposure_windows(index, step, half, len(traj.t)))
+    else:
+        u, th = traj.u[index], traj.theta[index]
+    rng = np.random.default_rng([seed, 99])
+    sig_th = np.sqrt(2.0) * sigma_px / body_px
+    pos = (np.asarray(net.positions)[None] + u) * PX_PER_LA + rng.normal(0.0, sigma_px, u.shape)
+    th = th + rng.normal(0.0, sig_th, th.shape)
+    meta = Metadata(Structure(W, L, net.prestretch), fps=1.0 / (0.01 * save_every), units="px", time_unit="model",
+                    producer="hexbug track", camera=Camera(exposure=float(exposure)))
+    columns = {"sigma_xy": np.full(th.shape, sigma_px), "sigma_theta": np.full(th.shape, sig_th)} \
+        if quality_columns else None
+    return tracks_from_arrays(pos, th, meta, columns=columns)

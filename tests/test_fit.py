@@ -63,7 +63,7 @@ def test_direct_fit_in_pixels_and_seconds_gives_the_same_dimensionless_numbers()
     fit = fit_direct(scaled)
     assert fit.physical["kappa"].value == pytest.approx(4.0 * ref.physical["kappa"].value, rel=3e-3)
     assert fit.physical["l_a"].value == pytest.approx(7.0 * ref.physical["l_a"].value, rel=0.05)
-    assert fit.physical["v0"].unit == "px/s" and fit.physical["D_r"].unit == "1/s"
+    assert fit.physical["v0"].unit == "px/s" and fit.physical["D_r"].unit == "rad^2/s"
     assert fit.Pi.value == pytest.approx(ref.Pi.value, rel=0.05)    # reference fitted instead of given
     assert fit.D.value == pytest.approx(ref.D.value, rel=2e-3)
 

@@ -44,12 +44,14 @@ def test_frozen_polarities_flag_pi():
     fit = fit_direct(add_localization_noise(table, 0.2, seed=1))
     assert not fit.Pi
     assert fit.Pi.interval == (0.0, math.inf)
+    # through the simulator: the direct estimate's spread over replicas covers every Pi up to above
+    # the threshold, so Pi stays not identifiable, with that reason
     result = fit_tracks(add_localization_noise(table, 0.2, seed=1), budget=4)
     doc = fit_document(result)
     _no_nan(doc)
     assert doc["Pi"] is None and doc["Pi_interval"] == [0.0, None] and doc["Pi_identifiable"] is False
-    assert result.indirect.n_simulations == 0            # nothing to simulate: said so
-    assert "not refined" in doc["goodness_of_fit"]["verdict"]
+    assert "compatible with every Pi" in doc["Pi_reason"] and doc["interval_method"].startswith("Neyman")
+    assert result.indirect.n_simulations == 6 * 3
     assert "not identifiable" in format_fit(result)
 
 

@@ -24,6 +24,9 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, help="tracks table, .parquet or .csv")
     p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
                    help=f"prestretch of the filmed ladder, written to the metadata (default {DEFAULT_PRESTRETCH})")
+    p.add_argument("--exposure", type=float, default=None, metavar="F",
+                   help="the camera's shutter time as a fraction of the frame interval, 0..1, written to the "
+                        "metadata for the fit (default: not known)")
     p.add_argument("--ring-radius", type=float, default=None, metavar="PX",
                    help="outer ring radius in pixels (default: automatic)")
     p.add_argument("--contrast", choices=("auto", "dark", "light"), default="auto",
@@ -63,7 +66,7 @@ def main(args) -> None:
         table = track_video(args.video, width=args.width, length=args.length, ring_radius_px=args.ring_radius,
                             contrast=args.contrast, roi=args.roi, marker_color=args.marker_color, first=args.first,
                             last=args.last, chunk=args.chunk, resume_dir=partial, progress=not args.quiet,
-                            fps=args.fps, n_angles=args.rays, prestretch=args.prestretch)
+                            fps=args.fps, n_angles=args.rays, prestretch=args.prestretch, exposure=args.exposure)
     except TruncatedVideoError as exc:
         if exc.partial is None:
             raise

@@ -24,10 +24,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import __version__
-from ..errors import TracksFileError
+from ..errors import ParameterError, TracksFileError
 from ..lattice import DEFAULT_PRESTRETCH
 
-__all__ = ["Metadata", "Structure", "Camera", "SCHEMA_VERSION", "LENGTH_UNITS", "TIME_UNITS"]
+__all__ = ["Metadata", "Structure", "Camera", "check_exposure", "SCHEMA_VERSION", "LENGTH_UNITS", "TIME_UNITS",
+           "EXACT_PRODUCERS"]
 
 #: Version of the metadata schema written by this software.
 SCHEMA_VERSION = 1
@@ -35,6 +36,9 @@ SCHEMA_VERSION = 1
 LENGTH_UNITS = ("px", "model")
 #: Units of ``time``: seconds of a video, or model time gamma/k of a simulation.
 TIME_UNITS = ("s", "model")
+#: Producers whose records are the motion itself when their exposure is 0 (no codec, no pixels
+#: between the motion and the numbers): the simulator, a scene's ground truth, the fit's replicas.
+EXACT_PRODUCERS = ("hexbug simulate", "hexbug scene", "replica")
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,6 +79,21 @@ class Structure:
         return {"width": self.width, "length": self.length, "prestretch": self.prestretch}
 
 
+def check_exposure(exposure: float | None) -> float | None:
+    """The one check of an exposure (``--exposure``): None, or a fraction of the frame interval in [0, 1].
+
+    Examples
+    --------
+    >>> check_exposure(0.5), check_exposure(None)
+    (0.5, None)
+    """
+    if exposure is None:
+        return None
+    if not (isinstance(exposure, (int, float)) and 0.0 <= float(exposure) <= 1.0):
+        raise ParameterError(f"the exposure (--exposure) is a fraction of the frame interval in [0, 1], got {exposure}")
+    return float(exposure)
+
+
 @dataclass(frozen=True, eq=False)
 class Camera:
     """How the recording was made.
@@ -98,6 +117,9 @@ class Camera:
     exposure: float | None = None
     px_per_la: float | None = None
     calibration: dict | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "exposure", check_exposure(self.exposure))
 
     def to_dict(self) -> dict:
         return {"exposure": self.exposure, "px_per_la": self.px_per_la, "calibration": self.calibration}
@@ -170,6 +192,11 @@ class Metadata:
                                       f"{self.structure.length} ladder")
             ref.setflags(write=False)
             object.__setattr__(self, "reference_positions", ref)
+
+    @property
+    def is_exact(self) -> bool:
+        """Whether the numbers are the motion itself (see :data:`EXACT_PRODUCERS`)."""
+        return self.producer in EXACT_PRODUCERS and self.camera.exposure == 0
 
     @property
     def frame_interval(self) -> float:

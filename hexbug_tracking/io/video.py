@@ -70,6 +70,10 @@ class FrameSource:
         for i in range(int(first), last + 1):
             yield i, self.get_frame(i)
 
+    def frame_time(self, i: int) -> float:
+        """Time of frame ``i`` in seconds: ``i / fps`` here; a video file's own time stamp once decoded."""
+        return int(i) / self.fps
+
     def __iter__(self):
         for _, frame in self.frames():
             yield frame
@@ -104,6 +108,9 @@ class VideoFile(FrameSource):
     ----------
     path : path
         The video file.
+    fps : float, optional
+        Frame rate overriding the container's (the frames are then ``1 / fps`` apart, whatever their
+        time stamps say).
 
     Raises
     ------
@@ -111,7 +118,7 @@ class VideoFile(FrameSource):
         Missing file, a file FFmpeg cannot open as a video, or one with zero frames.
     """
 
-    def __init__(self, path):
+    def __init__(self, path, *, fps: float | None = None):
         self.path = str(path)
         p = Path(path)
         if not p.exists():
@@ -128,17 +135,18 @@ class VideoFile(FrameSource):
         n = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
         w = int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH))
         h = int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        fps = float(self._cap.get(cv2.CAP_PROP_FPS))
+        container_fps = float(self._cap.get(cv2.CAP_PROP_FPS))
         ok, first = self._cap.read()
         if not ok or first is None:
             self._cap.release()
             raise VideoError(f"{path}: the video has zero readable frames")
         self._first = first
+        self._times = {0: self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0}  # time stamps of the decoded frames
         self._next = 1  # index of the frame the next read() returns
         self._n = max(n, 1)
         self._shape = (h, w) if h > 0 and w > 0 else first.shape[:2]
-        self.fps = fps if fps > 0 else DEFAULT_FOLDER_FPS
-        self._frames_read = 1
+        self._fps_given = bool(fps)  # the user's frame rate wins over the container's, time stamps too
+        self.fps = float(fps) if fps else (container_fps if container_fps > 0 else DEFAULT_FOLDER_FPS)
 
     def __len__(self) -> int:
         return self._n
@@ -172,8 +180,16 @@ class VideoFile(FrameSource):
         ok, frame = self._cap.read()
         if not ok or frame is None:
             raise self._truncated(i)
+        self._times[i] = self._cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0
         self._next = i + 1
         return _as_bgr(frame)
+
+    def frame_time(self, i: int) -> float:
+        """Time stamp of frame ``i`` (seconds) as the container gives it, once the frame was decoded
+        (dropped frames show as gaps); ``i / fps`` when ``fps`` was given or the stamps are absent."""
+        if self._fps_given or int(i) not in self._times:
+            return int(i) / self.fps
+        return self._times[int(i)]
 
     def frames(self, first: int = 0, last: int | None = None):
         last = self._n - 1 if last is None else min(int(last), self._n - 1)
@@ -281,7 +297,4 @@ def open_source(source, *, fps: float | None = None) -> FrameSource:
     p = Path(source)
     if p.is_dir():
         return ImageFolder(p, fps=fps or DEFAULT_FOLDER_FPS)
-    src = VideoFile(p)
-    if fps:
-        src.fps = float(fps)
-    return src
+    return VideoFile(p, fps=fps)

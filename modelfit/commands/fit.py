@@ -35,7 +35,12 @@ def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
     p.add_argument("--separate-stiffness", action="store_true",
                    help="fit separate longitudinal and transverse stiffness rates")
     p.add_argument("--noise-correction", choices=("auto", "on", "off"), default="auto",
-                   help="localization-noise correction of the angular statistics (default auto)")
+                   help="estimator of the angular noise: on = covariance-based (unbiased under motion blur and "
+                        "localization noise), off = plain variance (naive), auto = covariance-based unless the "
+                        "record is exact (default)")
+    p.add_argument("--exposure", type=float, default=None, metavar="F",
+                   help="camera exposure as a fraction of the frame interval, 0..1 (default: from the file's "
+                        "metadata; unknown: assumed 0 and said so)")
 
 
 def run_fit(args):
@@ -46,7 +51,7 @@ def run_fit(args):
 
     table = read_tracks(args.tracks, width=args.width, length=args.length, prestretch=args.prestretch)
     return fit_tracks(table, budget=args.budget, seed=args.seed, separate_stiffness=args.separate_stiffness,
-                      noise_correction=args.noise_correction)
+                      noise_correction=args.noise_correction, exposure=args.exposure)
 
 
 def main(args) -> None:

@@ -56,6 +56,7 @@ from hexbug_tracking.arrays import TrackArrays, tracks_to_arrays
 from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError, TracksFileError
 from hexbug_tracking.geometry import LatticeFrame
+from hexbug_tracking.io.files import to_json
 from hexbug_tracking.lattice import SpringNetwork, normal_modes
 
 from ._kernels import (
@@ -68,6 +69,7 @@ from ._kernels import (
 )
 from .estimate import Z95, Estimate, positive_estimate
 from .gaps import complete_positions
+from .noise import NoiseModel, blur_coefficient, fast_mode_noise
 
 __all__ = ["DirectFit", "estimate_direct", "fit_direct", "MIN_FRAMES"]
 
@@ -103,36 +105,40 @@ class DirectFit:
     seconds: float = 0.0
     units: dict = field(default_factory=dict)
     replicas: dict = field(default_factory=dict)  # jackknife (delete-a-block) values, for tests
+    noise: NoiseModel | None = None
 
     @property
     def identifiable(self) -> bool:
         return bool(self.Pi) and bool(self.D)
 
     def to_dict(self) -> dict:
-        return {"Pi": self.Pi.to_dict(), "D": self.D.to_dict(),
-                "physical": {k: v.to_dict() for k, v in self.physical.items()},
-                "diagnostics": self.diagnostics, "seconds": self.seconds, "units": self.units}
+        """JSON-ready (no NaN)."""
+        return to_json({"Pi": self.Pi.to_dict(), "D": self.D.to_dict(),
+                        "physical": {k: v.to_dict() for k, v in self.physical.items()},
+                        "diagnostics": self.diagnostics, "seconds": self.seconds, "units": self.units})
 
 
 def _failed(reason, units, seconds, diagnostics):
     bad = Estimate(None, (0.0, math.inf), math.inf, False, reason)
     phys = {k: Estimate(None, (0.0, math.inf), math.inf, False, reason, u) for k, u in
             (("v0", units["velocity"]), ("kappa", units["rate"]), ("l_a", units["length"]),
-             ("D_r", units["rate"]), ("sigma_pos", units["length"]), ("sigma_theta", "rad"))}
+             ("D_r", units["angular_diffusion"]), ("sigma_pos", units["length"]), ("sigma_theta", "rad"))}
     diagnostics = {**diagnostics, "warnings": diagnostics.get("warnings", []) + [reason]}
     return DirectFit(bad, bad, phys, diagnostics, seconds, units)
 
 
 def _unit_names(units: str) -> dict:
     if units == "model":
-        return {"length": "l_a", "time": "gamma/k", "velocity": "l_a k/gamma", "rate": "k/gamma"}
-    return {"length": "px", "time": "s", "velocity": "px/s", "rate": "1/s"}
+        return {"length": "l_a", "time": "gamma/k", "velocity": "l_a k/gamma", "rate": "k/gamma",
+                "angular_diffusion": "rad^2 k/gamma"}
+    return {"length": "px", "time": "s", "velocity": "px/s", "rate": "1/s", "angular_diffusion": "rad^2/s"}
 
 
 def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, network: SpringNetwork,
                     reference: np.ndarray | None = None, separate_stiffness: bool = False,
-                    noise_correction: str = "auto", n_blocks: int = 20, units: str = "px",
-                    max_gap: int = MAX_GAP, engine: str = "auto") -> DirectFit:
+                    noise_correction: str = "auto", exact: bool = False, exposure: float | None = None,
+                    sigma_theta: float | None = None, sigma_xy: float | None = None, n_blocks: int = 20,
+                    units: str = "px", max_gap: int = MAX_GAP, engine: str = "auto") -> DirectFit:
     """Direct estimate of ``v0, kappa, l_a, D_r`` (hence ``Pi``, ``D``) from lattice-frame arrays.
 
     Parameters
@@ -152,9 +158,19 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         ``Pi`` and ``D`` then use ``kappa``, and ``kappa_perp_factor = kappa_perp/kappa`` scales the
         transverse part of ``M`` (the effective ``omega_1^2``).
     noise_correction : {"auto", "on", "off"}
-        Localization-noise correction of the angular regression: ``auto`` applies it when the
-        lag-1 autocovariances show the noise (more than 3 standard errors); ``off`` shows the
-        uncorrected (biased) estimate.
+        The estimator of the angular noise (:mod:`modelfit.fit.noise`): ``on`` is the
+        covariance-based one, unbiased under exposure averaging and localization noise; ``off`` the
+        plain variance of the increments (biased by both: the naive estimate); ``auto`` the
+        covariance-based one unless the record is ``exact``, where the variance is kept unless the
+        lag-1 autocovariance shows localization noise (more than 3 standard errors).
+    exact : bool
+        The record is the motion itself (a simulation or a scene's truth, exposure 0).
+    exposure : float, optional
+        Exposure as a fraction of the frame interval (metadata or command line); None: not known
+        (taken as 0 for the angular noise, and said so).
+    sigma_theta, sigma_xy : float, optional
+        The tracker's own angular (rad) and position (units of the tracks) localization errors,
+        when the tracks carry them; else estimated from the data.
     n_blocks : int
         Time blocks of the jackknife.
     units : {"px", "model"}
@@ -266,11 +282,12 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     beta0, g0_0, g1_0 = angle_solve(angsum, False)
     ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
     if noise_correction == "auto":
-        noise_on = bool(ang_noise_z > _NOISE_Z)
+        noise_on = bool(not exact or ang_noise_z > _NOISE_Z)
     else:
         noise_on = noise_correction == "on"
     diag["noise_correction"] = noise_on
     diag["noise_detection_z"] = float(ang_noise_z)
+    blur = blur_coefficient(exposure or 0.0)
 
     def derive(lkk, v0_, angs):
         kappa = float(np.exp(lkk[0]))
@@ -286,17 +303,24 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         if not (eff_dt > 0.2 * dt):
             eff_dt = dt
         d_r = max(two_dr_dt, 0.0) / (2 * eff_dt)
-        sigma_th2 = max(-g1, 0.0) if noise_on else 0.0
+        # the lag-1 autocovariance is 2 D_r dt R - sigma^2 (modelfit.fit.noise): the angular noise from
+        # the exposure, or the exposure from the tracker's sigma_theta
+        if sigma_theta is not None:
+            sigma_th2 = sigma_theta ** 2
+            exposure_est = 6.0 * (g1 + sigma_th2) / two_dr_dt if two_dr_dt > 0 else 0.0
+        else:
+            sigma_th2 = max(blur * two_dr_dt - g1, 0.0) if noise_on else 0.0
+            exposure_est = math.nan
         pi = v0_ * beta / kappa
         return {"kappa": kappa, "kappa_perp_factor": kappa_perp / kappa, "v0": v0_, "beta": beta,
                 "D_r": d_r, "Pi": pi, "D": d_r / kappa, "sigma_theta": math.sqrt(sigma_th2),
-                "two_dr_dt_raw": two_dr_dt}
+                "two_dr_dt_raw": two_dr_dt, "lag1_covariance": g1, "exposure": exposure_est}
 
     est = derive(np.atleast_1d(lk), v0, angsum)
     jk = [derive(np.atleast_1d(lkb), v0b, {k: angsum[k] - ang[k][b] for k in angsum})
           for b, (lkb, v0b) in enumerate(jk_pos)]
     nb = len(jk)
-    keys = ["kappa", "kappa_perp_factor", "v0", "beta", "D_r", "Pi", "D", "sigma_theta"]
+    keys = ["kappa", "kappa_perp_factor", "v0", "beta", "D_r", "Pi", "D", "sigma_theta", "exposure", "lag1_covariance"]
     se = {}
     for k in keys:
         vals = np.array([j[k] for j in jk], float)
@@ -338,13 +362,17 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     d_r, se_dr = est["D_r"], se["D_r"]
     if not (np.isfinite(se_dr) and se_dr > 0):
         se_dr = max(abs(d_r), 1e-300)
-    phys["D_r"] = Estimate(d_r, (max(0.0, d_r - Z95 * se_dr), d_r + Z95 * se_dr), se_dr, True, "", un["rate"])
-    sp = math.sqrt(sigma2)
-    phys["sigma_pos"] = Estimate(sp, (0.0, sp), math.inf, True,
-                                 "upper bound: rms residual of the position fit (noise + model error)", un["length"])
-    phys["sigma_theta"] = Estimate(est["sigma_theta"], (max(0.0, est["sigma_theta"] - Z95 * se["sigma_theta"]),
+    phys["D_r"] = Estimate(d_r, (max(0.0, d_r - Z95 * se_dr), d_r + Z95 * se_dr), se_dr, True, "",
+                           un["angular_diffusion"])
+    noise = _noise_model(est, se, noise_on=noise_on, exposure=exposure, sigma_theta=sigma_theta,
+                         sigma_xy=sigma_xy, q=q, complete=complete, q_model=q_model, r_fit=r_fit, lam=lam, dt=dt)
+    diag["noise_model"] = noise.to_dict()
+    warnings.extend(noise.notes)
+    phys["sigma_pos"] = Estimate(noise.sigma_xy, (0.0, math.inf), math.inf, True, noise.sigma_xy_source,
+                                 un["length"])
+    phys["sigma_theta"] = Estimate(noise.sigma_theta, (max(0.0, est["sigma_theta"] - Z95 * se["sigma_theta"]),
                                    est["sigma_theta"] + Z95 * se["sigma_theta"]), se["sigma_theta"], True,
-                                   "" if noise_on else "not detected (set to 0)", "rad")
+                                   noise.sigma_theta_source, "rad")
     pi_reason = reasons.get("beta") or reasons.get("kappa")
     pi_e = positive_estimate(est["Pi"], se["Pi"], name="Pi", reason_if_bad=pi_reason)
     if phys["kappa"]:
@@ -364,22 +392,62 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     diag["raw"] = {k: float(v) for k, v in est.items()}
     diag["reference_fitted"] = reference is None
     seconds = _time.perf_counter() - t0
-    return DirectFit(pi_e, d_e, phys, diag, seconds, un, replicas)
+    return DirectFit(pi_e, d_e, phys, diag, seconds, un, replicas, noise)
+
+
+def _noise_model(est, se, *, noise_on, exposure, sigma_theta, sigma_xy, q, complete, q_model, r_fit, lam,
+                 dt) -> NoiseModel:
+    """Each part of the noise model, its size and where it came from (:mod:`modelfit.fit.noise`)."""
+    notes = []
+    if sigma_theta is not None:
+        th_source = "the tracker's per-row sigma_theta (median)"
+        if exposure is not None:
+            exp_used, exp_source = float(exposure), "given (metadata or --exposure)"
+        else:
+            exp_used = float(min(max(est["exposure"], 0.0), 1.0)) if np.isfinite(est["exposure"]) else 0.0
+            exp_source = ("estimated from the lag-1 covariance of the angle increments and the tracker's "
+                          f"sigma_theta ({est['exposure']:.3g} +- {se['exposure']:.2g})")
+    else:
+        exp_used = 0.0 if exposure is None else float(exposure)
+        exp_source = "given (metadata or --exposure)" if exposure is not None else \
+            "assumed 0: not known (give --exposure, or tracks with the tracker's sigma_theta)"
+        if not noise_on:
+            th_source = "not detected in the lag-1 autocovariance of the angle increments (set to 0)"
+        else:
+            th_source = f"from the lag-1 autocovariance of the angle increments, given exposure {exp_used:g}"
+            excess = est["lag1_covariance"] - blur_coefficient(exp_used) * est["two_dr_dt_raw"]
+            if excess > 2 * se["lag1_covariance"] and est["two_dr_dt_raw"] > 0:
+                notes.append(f"the angle increments are positively correlated (lag-1 autocovariance "
+                             f"{est['lag1_covariance'] / est['two_dr_dt_raw']:.3g} x 2 D_r dt): more temporal "
+                             f"smoothing than exposure {exp_used:g} explains (an effective exposure of at least "
+                             f"{6 * est['lag1_covariance'] / est['two_dr_dt_raw']:.2g}: motion blur, or the video "
+                             "codec's inter-frame prediction); D is unaffected (covariance-based estimator)")
+    if sigma_xy is not None:
+        xy, xy_source = float(sigma_xy), "the tracker's per-row sigma_xy (median)"
+    else:
+        residual = np.where(complete[:, None], q - q_model - r_fit, 0.0)
+        xy = math.sqrt(max(fast_mode_noise(residual, complete, lam * dt), 0.0))
+        xy_source = "from the position residuals of the fastest modes (quasi-static, nearly exact at the frames)"
+    return NoiseModel("covariance" if noise_on else "variance", exp_used, exp_source, est["sigma_theta"],
+                      th_source, xy, xy_source, tuple(notes))
 
 
 def fit_direct(tracks, *, network: SpringNetwork | None = None, frame: LatticeFrame | None = None,
-               **options) -> DirectFit:
+               exposure: float | None = None, **options) -> DirectFit:
     """Direct estimate from a tracks table (pixels and seconds, or model units).
 
     Parameters
     ----------
     tracks : DataFrame or TrackArrays
-        The recording; its metadata gives the structure, the frame rate, the units and, for
-        simulations and scene truth, the exact reference positions.
+        The recording; its metadata gives the structure, the frame rate, the units, the camera's
+        exposure and, for simulations and scene truth, the exact reference positions; its optional
+        ``sigma_theta`` and ``sigma_xy`` columns the tracker's localization errors.
     network : SpringNetwork, optional
         The network whose dynamical matrix is fitted (default: the structure the metadata names).
     frame : LatticeFrame, optional
         The recording's lattice frame, when already fitted.
+    exposure : float, optional
+        Exposure as a fraction of the frame interval, overriding the metadata's.
     **options
         Passed to :func:`estimate_direct` (``separate_stiffness``, ``noise_correction``, ``n_blocks``).
 
@@ -394,8 +462,8 @@ def fit_direct(tracks, *, network: SpringNetwork | None = None, frame: LatticeFr
     >>> ladder = Ladder(2, 12, spacing=10.0)
     >>> traj = simulate_ladder(ladder, pi=0.3, noise=0.1, n_steps=60_000, save_every=20, seed=3)
     >>> fit = fit_direct(trajectory_to_tracks(traj, ladder))
-    >>> bool(abs(fit.Pi.value / 0.3 - 1) < 0.1), bool(abs(fit.D.value / 0.1 - 1) < 0.1)
-    (True, True)
+    >>> bool(abs(fit.Pi.value / 0.3 - 1) < 0.1), bool(abs(fit.D.value / 0.1 - 1) < 0.1), fit.noise.estimator
+    (True, True, 'variance')
     """
     arrays = tracks if isinstance(tracks, TrackArrays) else tracks_to_arrays(tracks)
     if len(arrays.frames) < 2:
@@ -404,8 +472,18 @@ def fit_direct(tracks, *, network: SpringNetwork | None = None, frame: LatticeFr
     frame = arrays.lattice_frame() if frame is None else frame
     # lattice-frame components in the table's own length unit (kappa and l_a carry the units)
     ref = None if meta.reference_positions is None else frame.rotate(meta.reference_positions)
-    result = estimate_direct(frame.rotate(arrays.positions), frame.angles(arrays.theta), dt=arrays.dt, network=network or meta.structure.network(),
-                             reference=ref, units=meta.units, **options)
+    known = {name: float(np.nanmedian(values)) if np.isfinite(values).any() else None
+             for name, values in arrays.quality.items() if name in ("sigma_theta", "sigma_xy")}
+    result = estimate_direct(frame.rotate(arrays.positions), frame.angles(arrays.theta), dt=arrays.dt,
+                             network=network or meta.structure.network(), reference=ref, units=meta.units,
+                             exact=meta.is_exact, exposure=meta.camera.exposure if exposure is None else exposure,
+                             **known, **options)
     result.diagnostics["lattice_rotation_deg"] = frame.rotation_deg
     result.diagnostics["lattice_spacing"] = frame.spacing
+    result.diagnostics["clock"] = dict(arrays.clock)
+    if arrays.clock and not arrays.clock["regular"]:
+        c = arrays.clock
+        result.diagnostics.setdefault("warnings", []).append(
+            f"irregular clock: {c['dropped']} dropped or absent frames (left as gaps), {c['repeated_time']} repeated "
+            f"time stamps and {c.get('duplicated_image', 0)} duplicated images (each kept once)")
     return result

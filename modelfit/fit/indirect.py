@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -33,9 +33,10 @@ from hexbug_tracking.arrays import TrackArrays
 from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.lattice import SpringNetwork, normal_modes
 
+from ..model.exposure import exposure_average, exposure_sampling, exposure_windows
 from ..model.simulate import simulate_ladder
 from .direct import DirectFit, fit_direct
-from .estimate import Z95, Estimate
+from .estimate import Estimate
 
 __all__ = ["IndirectFit", "simulate_like", "replica_statistics", "indirect_fit", "check_budget", "OBSERVABLES",
            "GOF_P_THRESHOLD", "MAX_SIM_DT"]
@@ -47,6 +48,14 @@ OBSERVABLES = ("ms_M_perp", "ms_M_par", "peak_frequency", "peak_width", "mode1_m
 GOF_P_THRESHOLD = 0.01
 #: Largest integration step of the replicas, model time units.
 MAX_SIM_DT = 1e-2
+#: States averaged inside each exposure of a replica (the camera's motion blur).
+EXPOSURE_SAMPLES = 7
+#: Values of Pi of the confidence belt, when the direct estimate does not resolve Pi.
+BELT_POINTS = 6
+#: What FIT.json's ``interval_method`` says, for each route.
+BOOTSTRAP = "parametric bootstrap through the simulator (Student prediction interval in log)"
+BELT = "Neyman confidence belt through the simulator (the direct estimate's distribution on a grid of Pi)"
+JACKKNIFE = "delete-a-block jackknife of the direct estimate"
 
 
 @dataclass
@@ -81,6 +90,8 @@ class IndirectFit:
     seconds: float = 0.0
     simulation: dict = field(default_factory=dict)
     replicas: dict = field(default_factory=dict)
+    interval_method: str = JACKKNIFE
+    belt: dict = field(default_factory=dict)
 
 
 def _observable_vector(analysis) -> dict:
@@ -104,11 +115,14 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
     arrays : TrackArrays
         The recording (for dt, frame count, units, metadata).
     direct : DirectFit
-        Gives kappa (time unit), l_a (length unit) and the localization noise.
+        Gives kappa (time unit), v0 and l_a (length unit) and the noise model (exposure,
+        localization noise).
     spacing : float
         The recording's lattice spacing, its length units (lengths are rescaled to it).
     pi, noise : float
-        Model parameters to simulate.
+        Model parameters to simulate. The self-alignment length is the direct estimate's, or
+        ``v0 / (kappa Pi)`` when that is not identifiable (below threshold: the displacements in the
+        recording's units, ``v0 / kappa`` per unit polarity, are what the data fix).
     n_replicas : int
     seed : int or SeedSequence
         Replica ``r`` uses ``SeedSequence(seed).spawn(n_replicas)[r]`` for the dynamics, and one more
@@ -128,55 +142,69 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
         How they were simulated.
     """
     kappa = direct.physical["kappa"].value
-    l_a = direct.physical["l_a"].value
+    l_a = direct.physical["l_a"].value if direct.physical["l_a"] else direct.physical["v0"].value / (kappa * pi)
+    noise_model = direct.noise
+    exposure = noise_model.exposure
     dt_model = arrays.dt * kappa
     substeps = max(1, int(math.ceil(dt_model / MAX_SIM_DT - 1e-9)))
+    if exposure > 0:  # enough steps per frame to sample each exposure, then its states every save_step
+        substeps = max(substeps, int(math.ceil((EXPOSURE_SAMPLES - 1) / exposure - 1e-9)))
+        save_step, half = exposure_sampling(substeps, exposure, EXPOSURE_SAMPLES)
+    else:
+        save_step, half = substeps, 0
     sim_dt = dt_model / substeps
     t_len = arrays.positions.shape[0]
     w1 = float(normal_modes(network).omega2[0])
     burn = 2.0 / w1 if burn_in is None else burn_in
     burn_frames = int(math.ceil(burn / dt_model))
-    n_steps = (t_len - 1 + burn_frames) * substeps
-    traj = simulate_ladder(network, pi=pi, noise=noise, dt=sim_dt, n_steps=n_steps, save_every=substeps,
-                           seed=np.random.SeedSequence(seed) if isinstance(seed, int) else seed,
-                           replicas=n_replicas, engine=engine)
-    ss = (seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)).spawn(n_replicas + 1)
-    noise_rng = np.random.default_rng(ss[-1])
-    # the position residual (noise plus a small model error) is used as the localization noise
-    sig_pos = direct.physical["sigma_pos"].value or 0.0
-    sig_th = direct.physical["sigma_theta"].value or 0.0
+    n_steps = (t_len - 1 + burn_frames) * substeps + half
+    frame_index = (burn_frames + np.arange(t_len)) * (substeps // save_step)
+    base = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+    streams = base.spawn(n_replicas + 1)  # replica r: stream r (as simulate_ladder(replicas=R)); noise: the last
+    noise_rng = np.random.default_rng(streams[-1])
+    sig_pos, sig_th = noise_model.sigma_xy, noise_model.sigma_theta
     ref = np.asarray(network.positions) * spacing
     meta = arrays.metadata.replace(producer="replica", source="simulation (replica of the recording)",
-                                   reference_positions=ref if exact_reference else None, parameters={}, summary={})
+                                   reference_positions=ref if exact_reference else None, parameters={}, summary={},
+                                   camera=replace(arrays.metadata.camera, exposure=exposure))
+    quality = {name: np.full((t_len, network.n_nodes), value) for name, value in
+               (("sigma_xy", sig_pos), ("sigma_theta", sig_th)) if name in arrays.quality}
     frames = np.arange(t_len)
     replicas = []
-    for r in range(n_replicas):
-        u = traj.u[r, burn_frames:] * l_a           # model l_a -> recording units
-        th = traj.theta[r, burn_frames:]
-        pos = ref[None] + u
+    for r in range(n_replicas):  # one at a time: only one replica's sub-frame states in memory
+        traj = simulate_ladder(network, pi=pi, noise=noise, dt=sim_dt, n_steps=n_steps, save_every=save_step,
+                               seed=streams[r], engine=engine)
+        if half:
+            u, th = exposure_average(traj.u, traj.theta, exposure_windows(frame_index, save_step, half, len(traj.t)))
+        else:
+            u, th = traj.u[frame_index], traj.theta[frame_index]
+        pos = ref[None] + u * l_a           # model l_a -> recording units
         if sig_pos > 0:
             pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
         if sig_th > 0:
             th = np.angle(np.exp(1j * (th + noise_rng.normal(0.0, sig_th, th.shape))))
         th = np.where(th <= -np.pi, np.pi, th)
-        replicas.append(TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta))
+        replicas.append(TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta, quality))
     info = {"dt_model": dt_model, "substeps": substeps, "sim_dt": sim_dt, "burn_in_frames": burn_frames,
-            "frames": t_len, "replicas": n_replicas, "sigma_pos": sig_pos, "sigma_theta": sig_th}
+            "frames": t_len, "replicas": n_replicas, "sigma_pos": sig_pos, "sigma_theta": sig_th,
+            "exposure": exposure, "exposure_samples": 2 * half // save_step + 1 if half else 1}
     return replicas, info
 
 
 def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: dict):
-    """Direct estimates and observables of each replica (the very code applied to the data)."""
-    pis, ds, obs, mperp, mode_ms = [], [], [], [], []
+    """Direct estimates (and the raw Pi, resolved or not) and observables of each replica (the very
+    code applied to the data)."""
+    pis, ds, raw, obs, mperp, mode_ms = [], [], [], [], [], []
     for arrays in replicas:
         fit = fit_direct(arrays, network=network, **fit_options)
         pis.append(fit.Pi.value if fit.Pi else np.nan)
         ds.append(fit.D.value if fit.D else np.nan)
+        raw.append(fit.diagnostics.get("raw", {}).get("Pi", np.nan))
         an = analyze_arrays(arrays, modes=modes)
         obs.append(_observable_vector(an))
         mperp.append(np.asarray(an.M_perp))
         mode_ms.append(an.mode_table.sort_values("index")["polarity_ms"].to_numpy())
-    return np.array(pis, float), np.array(ds, float), obs, mperp, mode_ms
+    return np.array(pis, float), np.array(ds, float), np.array(raw, float), obs, mperp, mode_ms
 
 
 def _ks(a, b) -> float:
@@ -288,46 +316,143 @@ def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwo
     if budget == 0:
         return IndirectFit(direct.Pi, direct.D, direct, seconds=_time.perf_counter() - t0,
                            goodness_of_fit={"verdict": "not tested (no simulation budget)", "p_value": None,
-                                            "model_describes_data": None})
-    if not (direct.Pi and direct.D and direct.physical["kappa"] and direct.physical["l_a"]):
-        reason = "not refined through the simulator: " + (direct.Pi.reason or direct.D.reason or
+                                            "model_describes_data": None}, interval_method=JACKKNIFE)
+    if not (direct.D and direct.physical["kappa"] and direct.physical["v0"]):
+        reason = "not refined through the simulator: " + (direct.D.reason or direct.physical["kappa"].reason or
                                                           "the direct estimate is not identifiable")
         return IndirectFit(direct.Pi, direct.D, direct, seconds=_time.perf_counter() - t0,
-                           goodness_of_fit={"verdict": reason, "p_value": None, "model_describes_data": None})
+                           goodness_of_fit={"verdict": reason, "p_value": None, "model_describes_data": None},
+                           interval_method=JACKKNIFE)
     if "kappa_perp_factor" in direct.physical:
         direct.diagnostics.setdefault("warnings", []).append(
             "the replicas of step 2 use the ideal ladder (transverse stiffness factor 1), not the fitted factor")
-    pi0, d0 = direct.Pi.value, direct.D.value
-    replicas, sim_info = simulate_like(arrays, direct, spacing=spacing, pi=pi0, noise=d0, n_replicas=budget,
-                                       seed=seed, network=network, engine=engine,
-                                       exact_reference=arrays.metadata.reference_positions is not None)
+    # the replicas go through the very estimator the data went through
+    fit_options = {**fit_options, "noise_correction": "on" if direct.noise.estimator == "covariance" else "off"}
     modes = normal_modes(network)
-    pis, ds, rep_obs, rep_mperp, rep_modes = replica_statistics(replicas, network=network, modes=modes,
-                                                                fit_options=fit_options)
+    common = dict(spacing=spacing, network=network, engine=engine, modes=modes, fit_options=fit_options,
+                  exact_reference=arrays.metadata.reference_positions is not None)
+    if direct.Pi and direct.physical["l_a"]:
+        stats, sim_info = _replica_run(arrays, direct, pi=direct.Pi.value, noise=direct.D.value, n_replicas=budget,
+                                       seed=seed, **common)
+        out, bias, method = _bootstrap(direct, stats)
+        belt = {}
+    else:  # Pi not resolved directly (below threshold): a confidence belt over Pi through the simulator
+        out, bias, method, stats, sim_info, belt = _belt(arrays, direct, budget=budget, seed=seed, **common)
+    an = analyze_arrays(arrays, modes=modes)
+    obs_table, gof = _goodness_of_fit(_observable_vector(an), stats["observables"], np.asarray(an.M_perp),
+                                      stats["M_perp"])
+    return IndirectFit(out["Pi"], out["D"], direct, bias, obs_table, gof, stats["n"], _time.perf_counter() - t0,
+                       sim_info, {**stats, "data_analysis": an}, interval_method=method, belt=belt)
+
+
+def _replica_run(arrays, direct, *, pi, noise, n_replicas, seed, spacing, network, engine, modes, fit_options,
+                 exact_reference):
+    """Replicas at (pi, noise) and their statistics: direct estimates (raw too) and observables."""
+    replicas, sim_info = simulate_like(arrays, direct, spacing=spacing, pi=pi, noise=noise, n_replicas=n_replicas,
+                                       seed=seed, network=network, engine=engine, exact_reference=exact_reference)
+    pis, ds, raw, obs, mperp, mode_ms = replica_statistics(replicas, network=network, modes=modes,
+                                                           fit_options=fit_options)
+    return {"Pi": pis, "D": ds, "Pi_raw": raw, "observables": obs, "M_perp": mperp, "mode_ms": mode_ms,
+            "n": len(replicas)}, sim_info
+
+
+def _bootstrap(direct, stats):
+    """Bias correction (indirect inference) and parametric-bootstrap intervals from replicas at the estimate."""
+    pis, ds = stats["Pi"], stats["D"]
     ok = np.isfinite(pis) & np.isfinite(ds) & (pis > 0) & (ds > 0)
     n_ok = int(ok.sum())
-    an = analyze_arrays(arrays, modes=modes)
-    data_obs = _observable_vector(an)
-    obs_table, gof = _goodness_of_fit(data_obs, rep_obs, np.asarray(an.M_perp), rep_mperp)
-    out = {}
-    bias = {}
-    for name, val0, reps in (("Pi", pi0, pis), ("D", d0, ds)):
-        logs = np.log(reps[ok]) if n_ok else np.array([])
-        if n_ok < 3:
-            out[name] = Estimate(val0, getattr(direct, name).interval, getattr(direct, name).se, True,
+    out, bias = {}, {}
+    if n_ok < 3:
+        for name in ("Pi", "D"):
+            est = getattr(direct, name)
+            out[name] = Estimate(est.value, est.interval, est.se, True,
                                  f"only {n_ok} replicas could be fitted: interval from the direct fit")
-            continue
+        return out, bias, JACKKNIFE + f" (only {n_ok} replicas could be fitted)"
+    for name, val0, reps in (("Pi", direct.Pi.value, pis), ("D", direct.D.value, ds)):
+        logs = np.log(reps[ok])
         b = float(logs.mean() - math.log(val0))
         sd = float(logs.std(ddof=1))
         # the bias correction is applied only when it is resolved (|b| > 2 standard errors)
         b_used = b if abs(b) > 2 * sd / math.sqrt(n_ok) else 0.0
         centre = math.exp(math.log(val0) - b_used)
         bias[name] = {"log_bias": b, "applied": b_used != 0.0, "se": sd / math.sqrt(n_ok)}
-        # the bias correction carries its own Monte-Carlo error: widen by it
-        sd_tot = math.sqrt(sd ** 2 * (1 + 1.0 / n_ok))
-        out[name] = Estimate(centre, (centre * math.exp(-Z95 * sd_tot), centre * math.exp(Z95 * sd_tot)),
+        # the bias correction carries its own Monte-Carlo error, and the spread is estimated from
+        # n_ok replicas: a Student prediction interval
+        sd_tot = sd * math.sqrt(1 + 1.0 / n_ok)
+        q = _t95(n_ok)
+        out[name] = Estimate(centre, (centre * math.exp(-q * sd_tot), centre * math.exp(q * sd_tot)),
                              centre * sd_tot, True, "")
-    res = IndirectFit(out["Pi"], out["D"], direct, bias, obs_table, gof, budget, _time.perf_counter() - t0,
-                      sim_info, {"Pi": pis, "D": ds, "observables": rep_obs, "M_perp": rep_mperp,
-                                 "mode_ms": rep_modes, "data_analysis": an})
-    return res
+    return out, bias, BOOTSTRAP
+
+
+def _t95(n: int) -> float:
+    """Two-sided 95 % Student quantile with n - 1 degrees of freedom (a spread from n replicas)."""
+    from scipy import stats as _stats
+
+    return float(_stats.t.ppf(0.975, max(n - 1, 1)))
+
+
+def _belt(arrays, direct, *, budget, seed, **common):
+    """Pi from a Neyman confidence belt: the direct estimator's distribution simulated on a grid of Pi.
+
+    Below threshold the angular drift that gives Pi directly is small against the noise: the raw
+    direct estimate is unbiased but poorly resolved (often below its own error). Replicas with the
+    recording's D, kappa, v0, sampling and noise are simulated at ``BELT_POINTS`` values of Pi from
+    near 0 to well above the threshold, each giving the mean and spread of the raw estimate; the
+    95 % confidence set is every Pi whose replicas make the data's raw estimate unsurprising
+    (within a Student quantile of their spread, both interpolated between the grid points). Its ends
+    are the interval: 0 when the data are compatible with no coupling at all, not identifiable when
+    they are compatible with the largest Pi of the grid (well above the threshold). The estimate is
+    where the raw estimator's mean reaches the data's raw value (its bias removed).
+    """
+    raw = float(direct.diagnostics["raw"]["Pi"])
+    se = direct.Pi.se if np.isfinite(direct.Pi.se) else abs(raw)
+    d0 = direct.D.value
+    omega1 = float(common["modes"].omega2[0])
+    top = max(2.0 * (omega1 + d0), raw + 4 * se, 4 * se)
+    grid = np.linspace(top / BELT_POINTS, top, BELT_POINTS)
+    per_point = max(3, int(math.ceil(budget / 2)))
+    seeds = np.random.SeedSequence(seed).spawn(BELT_POINTS)
+    runs = [_replica_run(arrays, direct, pi=float(p), noise=d0, n_replicas=per_point, seed=ss, **common)
+            for p, ss in zip(grid, seeds)]
+    means = np.array([np.nanmean(r[0]["Pi_raw"]) for r in runs])
+    sds = np.array([np.nanstd(r[0]["Pi_raw"], ddof=1) for r in runs])
+    # the raw estimator's mean and spread between the grid points, linearly (its mean is 0 at Pi = 0);
+    # a Student quantile, for spreads estimated from few replicas, and the replica mean's own error
+    width = _t95(per_point) * math.sqrt(1 + 1.0 / per_point)
+    fine = np.linspace(0.0, top, 2001)
+    m = np.interp(fine, np.r_[0.0, grid], np.r_[0.0, means])
+    spread = np.maximum(np.interp(fine, np.r_[0.0, grid], np.r_[sds[0], sds]), 1e-300)
+    inside = np.isfinite(raw) & (np.abs(raw - m) <= width * spread)
+    above = np.flatnonzero(m >= raw)
+    centre = float(fine[above[0]]) if len(above) and np.isfinite(raw) else float(top)
+    nearest = int(np.argmin(np.abs(grid - centre)))
+    stats, sim_info = runs[nearest]
+    d_reps = stats["D"][np.isfinite(stats["D"]) & (stats["D"] > 0)]
+    out, bias = {}, {}
+    belt = {"grid": grid, "raw_mean": means, "raw_sd": sds, "data_raw_Pi": raw, "replicas_per_point": per_point}
+    if not inside.any() or inside[-1]:
+        reason = (f"the recording is compatible with every Pi from 0 to {top:.3g}, above the threshold (the direct "
+                  "estimate's spread over replicas is wider than that range; a longer record resolves it)")
+        out["Pi"] = Estimate(None, (0.0, math.inf), math.inf, False, reason)
+    else:
+        lo = 0.0 if inside[0] else float(fine[np.argmax(inside)])
+        hi = float(fine[len(inside) - 1 - np.argmax(inside[::-1])])
+        note = "lower bound 0: compatible with no elasto-active coupling" if inside[0] else ""
+        out["Pi"] = Estimate(float(np.clip(centre, lo, hi)), (lo, hi), float(np.interp(centre, fine, spread)), True,
+                             note)
+    if len(d_reps) >= 3:
+        logs = np.log(d_reps)
+        b = float(logs.mean() - math.log(d0))
+        sd = float(logs.std(ddof=1))
+        b_used = b if abs(b) > 2 * sd / math.sqrt(len(d_reps)) else 0.0
+        dc = math.exp(math.log(d0) - b_used)
+        sd_tot = sd * math.sqrt(1 + 1.0 / len(d_reps))
+        q = _t95(len(d_reps))
+        bias["D"] = {"log_bias": b, "applied": b_used != 0.0, "se": sd / math.sqrt(len(d_reps))}
+        out["D"] = Estimate(dc, (dc * math.exp(-q * sd_tot), dc * math.exp(q * sd_tot)), dc * sd_tot, True, "")
+    else:
+        out["D"] = direct.D
+    sim_info = {**sim_info, "belt_points": BELT_POINTS, "replicas": per_point * BELT_POINTS}
+    stats = {**stats, "n": per_point * BELT_POINTS}
+    return out, bias, BELT, stats, sim_info, belt

@@ -20,7 +20,7 @@ import pandas as pd
 
 from hexbug_tracking.arrays import tracks_to_arrays
 from hexbug_tracking.io.files import to_json, write_json
-from hexbug_tracking.io.metadata import Structure
+from hexbug_tracking.io.metadata import Structure, check_exposure
 from hexbug_tracking.lattice import normal_modes
 
 from .direct import DirectFit, fit_direct
@@ -70,7 +70,7 @@ class FitResult:
 
 
 def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate_stiffness: bool = False,
-               noise_correction: str = "auto", engine: str = "auto") -> FitResult:
+               noise_correction: str = "auto", exposure: float | None = None, engine: str = "auto") -> FitResult:
     """Fit the model to a tracks table (pixels and seconds, or model units).
 
     Parameters
@@ -85,7 +85,11 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
     separate_stiffness : bool
         Separate longitudinal / transverse stiffness rates in the direct fit.
     noise_correction : {"auto", "on", "off"}
-        Localization-noise correction of the angular statistics.
+        The estimator of the angular noise (see :func:`~modelfit.fit.direct.estimate_direct`):
+        ``off`` is the naive one, biased by motion blur and localization noise.
+    exposure : float, optional
+        The camera's exposure as a fraction of the frame interval, overriding the metadata's (the
+        replicas of step 2 are averaged over it; see :mod:`modelfit.fit.noise`).
     engine : str
         Simulator engine.
 
@@ -104,12 +108,13 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
     """
     t0 = _time.perf_counter()
     budget = check_budget(budget)
+    check_exposure(exposure)
     arrays = tracks_to_arrays(table)
     structure = arrays.metadata.structure
     network = structure.network()
     frame = arrays.lattice_frame()
     options = {"separate_stiffness": separate_stiffness, "noise_correction": noise_correction}
-    direct = fit_direct(arrays, network=network, frame=frame, **options)
+    direct = fit_direct(arrays, network=network, frame=frame, exposure=exposure, **options)
     indirect = indirect_fit(arrays, direct, network=network, spacing=frame.spacing, budget=budget, seed=seed,
                             engine=engine, fit_options=options)
     omega1_squared = float(normal_modes(network, k=1).omega2[0])
@@ -128,8 +133,8 @@ def fit_document(result: FitResult) -> dict:
     --------
     >>> from hexbug_tracking import read_tracks, sample_data_dir
     >>> doc = fit_document(fit_tracks(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"), budget=0))
-    >>> doc["interval_method"], doc["ladder"]["width"], doc["units"]["rate"]
-    ('delete-a-block jackknife of the direct estimate', 2, '1/s')
+    >>> doc["interval_method"], doc["ladder"]["width"], doc["units"]["angular_diffusion"]
+    ('delete-a-block jackknife of the direct estimate', 2, 'rad^2/s')
     """
     d, ind = result.direct, result.indirect
     w1 = result.omega1_squared
@@ -141,11 +146,11 @@ def fit_document(result: FitResult) -> dict:
         "Pi_identifiable": pi.identifiable, "D_identifiable": dd.identifiable,
         "Pi_reason": pi.reason, "D_reason": dd.reason,
         "interval_level": 0.95,
-        "interval_method": ("parametric bootstrap through the simulator (normal in log)" if ind.n_simulations
-                            else "delete-a-block jackknife of the direct estimate"),
+        "interval_method": ind.interval_method,
         "direct": {"Pi": d.Pi.to_dict(), "D": d.D.to_dict()},
         "physical": {k: v.to_dict() for k, v in d.physical.items()},
-        "units": {**d.units, "D_r": f"rad^2 per {d.units.get('time', 's')}"},
+        "units": d.units,
+        "noise_model": d.noise.to_dict() if d.noise is not None else None,
         "ladder": {**result.structure.to_dict(), "omega1_squared": w1},
         "theory": {"Pi_c": pi_c, "Pi_over_Pi_c": (pi.value / pi_c) if (pi_c and pi.value) else None,
                    "onset_angular_frequency_model": math.sqrt(w1 * dd.value) if dd.value else None,
@@ -158,12 +163,17 @@ def fit_document(result: FitResult) -> dict:
         "bias_correction": ind.bias,
         "method": {"step1": "direct: output-error fit of the position equation in the normal-mode basis (exact "
                             "per-mode response to the measured polarities, first-order hold) + regression of the "
-                            "angular increments on the drift predicted from the state at t, with localization-noise "
-                            "(lag-1 autocovariance) and sampling-interval corrections; delete-a-block jackknife",
-                   "step2": "indirect inference: one bias-correction step from replicas simulated at the direct "
-                            "estimate with the recording's sampling, length, nodes and noise; parametric bootstrap; "
-                            "Monte-Carlo goodness of fit of the observables",
+                            "angular increments on the drift predicted from the state at t; angular noise from the "
+                            "covariance-based estimator (unbiased under exposure averaging and localization noise) "
+                            "or, for exact records, the variance; sampling-interval correction; delete-a-block "
+                            "jackknife",
+                   "step2": "indirect inference: replicas simulated with the recording's sampling, length, nodes, "
+                            "exposure averaging and noise go through the same estimator; at the direct estimate: one "
+                            "bias-correction step and a parametric bootstrap; when the direct estimate does not "
+                            "resolve Pi: a confidence belt over a grid of Pi; Monte-Carlo goodness of fit of the "
+                            "observables",
                    "separate_stiffness": "kappa_perp_factor" in d.physical},
+        "belt": ind.belt or None,
         "cost": {"seconds_total": result.seconds, "seconds_direct": d.seconds, "seconds_simulator": ind.seconds,
                  "n_simulations": ind.n_simulations, "simulation": ind.simulation},
         "diagnostics": d.diagnostics,

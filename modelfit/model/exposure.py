@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-__all__ = ["exposure_sampling", "exposure_windows"]
+__all__ = ["exposure_sampling", "exposure_windows", "exposure_average"]
 
 
 def exposure_sampling(steps_per_frame: int, exposure: float, samples: int) -> tuple[int, int]:
@@ -64,3 +64,41 @@ def exposure_windows(frame_index, save_step: int, half_window: int, n_saved: int
     """
     offsets = np.arange(-half_window // save_step, half_window // save_step + 1)
     return np.clip(np.asarray(frame_index)[:, None] + offsets[None, :], 0, n_saved - 1)
+
+
+def exposure_average(u: np.ndarray, theta: np.ndarray, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """What a camera records of a trajectory: each frame the average over its exposure.
+
+    Positions are averaged; a polarity is the direction of its mean unit vector over the exposure
+    (the axis of a blurred body).
+
+    Parameters
+    ----------
+    u : (S, N, 2) float array
+        Displacements at the saved states.
+    theta : (S, N) float array
+        Polarity angles at the saved states, radians.
+    windows : (T, W) int array
+        Saved states inside each frame's exposure (:func:`exposure_windows`).
+
+    Returns
+    -------
+    u : (T, N, 2) float array
+    theta : (T, N) float array
+        Wrapped to (-pi, pi].
+
+    Examples
+    --------
+    >>> u = np.arange(5.0)[:, None, None] * np.ones((5, 1, 2))
+    >>> theta = np.linspace(0, 0.4, 5)[:, None]
+    >>> avg_u, avg_theta = exposure_average(u, theta, np.array([[1, 2, 3]]))
+    >>> avg_u[0, 0].tolist(), round(float(avg_theta[0, 0]), 12)
+    ([2.0, 2.0], 0.2)
+    """
+    acc_u = np.zeros((len(windows),) + u.shape[1:])
+    acc_n = np.zeros((len(windows),) + theta.shape[1:], complex)
+    for j in range(windows.shape[1]):
+        acc_u += u[windows[:, j]]
+        acc_n += np.exp(1j * theta[windows[:, j]])
+    angle = np.angle(acc_n)
+    return acc_u / windows.shape[1], np.where(angle <= -np.pi, np.pi, angle)

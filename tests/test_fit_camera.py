@@ -1,0 +1,227 @@
+"""The fit on what a camera records: exposure averaging, localization noise, the tracker's own errors,
+irregular clocks (modelfit.fit.noise, hexbug_tracking.arrays)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from _fitdata import PX_PER_LA, camera_tracks, simulated_tracks
+
+from hexbug_tracking.arrays import tracks_to_arrays
+from hexbug_tracking.errors import TracksFileError
+from hexbug_tracking.io.tracks import tracks_metadata, validate_tracks
+from modelfit.fit.direct import fit_direct
+from modelfit.fit.indirect import BELT, BOOTSTRAP, JACKKNIFE
+from modelfit.fit.pipeline import fit_document, fit_tracks
+
+
+@pytest.mark.parametrize("exposure", [0.5, 1.0], ids=["half_frame_exposure", "full_frame_exposure"])
+def test_exposure_averaging_biases_the_naive_d_not_the_covariance_estimate(exposure):
+    """Frames averaged over the exposure shrink the angle increments (for diffusion, by 1 - exposure/3) and
+    correlate neighbouring ones: the plain variance is biased low, the covariance-based estimate is not."""
+    table = camera_tracks(0.05, 0.05, frames=4000, exposure=exposure, seed=2)
+    exact = simulated_tracks(0.05, 0.05, frames=4000, save_every=20, seed=2, burn_frames=200)
+    th, th_true = tracks_to_arrays(table).theta, tracks_to_arrays(exact).theta
+    inc, inc_true = (np.angle(np.exp(1j * np.diff(a, axis=0))) for a in (th, th_true))
+    # the hard case happened: increments shrunk and positively correlated
+    assert np.var(inc) < (1 - 0.7 * exposure / 3) * np.var(inc_true)
+    assert np.mean(inc[1:] * inc[:-1]) > 0.5 * (exposure / 6) * np.var(inc_true)
+    naive, cov = fit_direct(table, noise_correction="off"), fit_direct(table)
+    assert naive.D.value < (1 - 0.6 * exposure / 3) * 0.05          # biased by the blur
+    assert cov.noise.estimator == "covariance" and cov.D.interval[0] <= 0.05 <= cov.D.interval[1]
+    assert abs(cov.D.value / 0.05 - 1) < 0.03
+
+
+def test_localization_noise_and_exposure_together():
+    table = camera_tracks(0.3, 0.1, frames=3000, exposure=1.0, sigma_px=0.5, seed=4)
+    cov = fit_direct(table)
+    assert cov.D.interval[0] <= 0.1 <= cov.D.interval[1]
+    assert cov.noise.sigma_xy == pytest.approx(0.5, rel=0.1)          # from the fastest modes' residuals
+    assert cov.noise.exposure == 1.0 and "given" in cov.noise.exposure_source
+
+
+def test_exposure_is_estimated_from_the_trackers_own_sigma_theta():
+    """With the tracker's per-row sigma_theta in the table, the lag-1 autocovariance gives the exposure."""
+    table = camera_tracks(0.05, 0.05, frames=6000, exposure=0.6, sigma_px=1.0, body_px=30.0, seed=6,
+                          quality_columns=True)
+    table.attrs["metadata"] = tracks_metadata(table).replace(camera=tracks_metadata(table).camera.__class__())
+    fit = fit_direct(table)
+    assert "tracker" in fit.noise.sigma_theta_source and "estimated" in fit.noise.exposure_source
+    assert fit.noise.exposure == pytest.approx(0.6, abs=0.15)
+    assert fit.noise.sigma_xy == pytest.approx(1.0) and fit.noise.sigma_theta == pytest.approx(np.sqrt(2) / 30)
+
+
+def test_unknown_exposure_is_assumed_and_said_so(tmp_path):
+    table = camera_tracks(0.3, 0.1, frames=2000, exposure=0.8, seed=8)
+    table.attrs["metadata"] = tracks_metadata(table).replace(camera=tracks_metadata(table).camera.__class__())
+    doc = fit_document(fit_tracks(table, budget=4, seed=1))
+    noise = doc["noise_model"]
+    assert noise["estimator"] == "covariance" and noise["exposure"] == 0.0
+    assert noise["exposure_source"].startswith("assumed 0")
+    assert any("more temporal smoothing than exposure 0 explains" in w for w in doc["diagnostics"]["warnings"])
+    assert doc["D_interval"][0] <= 0.1 <= doc["D_interval"][1]
+    assert doc["units"]["angular_diffusion"] == "rad^2/s" and doc["physical"]["D_r"]["unit"] == "rad^2/s"
+
+
+def test_replicas_are_recorded_like_the_camera():
+    table = camera_tracks(0.3, 0.1, frames=1500, exposure=0.5, sigma_px=0.3, seed=10)
+    result = fit_tracks(table, budget=4, seed=2)
+    sim = result.indirect.simulation
+    assert sim["exposure"] == 0.5 and sim["exposure_samples"] >= 5
+    assert sim["sigma_pos"] == pytest.approx(0.3, rel=0.2)
+    assert result.indirect.interval_method == BOOTSTRAP
+    doc = fit_document(result)
+    assert doc["interval_method"] == BOOTSTRAP and doc["noise_model"]["exposure_source"].startswith("given")
+
+
+def test_interval_method_names_what_was_done():
+    table = simulated_tracks(0.3, 0.1, frames=1500, save_every=20, seed=3)
+    assert fit_document(fit_tracks(table, budget=0))["interval_method"] == JACKKNIFE
+    assert fit_document(fit_tracks(table, budget=3, seed=1))["interval_method"] == BOOTSTRAP
+
+
+def test_below_threshold_the_simulator_gives_a_finite_interval():
+    """Pi = 0.3 Pi_c: the direct estimate does not resolve Pi, the confidence belt does."""
+    table = simulated_tracks(0.0136, 0.01, frames=5000, save_every=20, seed=5, burn_frames=1000)
+    direct = fit_direct(table)
+    assert not direct.Pi                                   # the hard case: not resolved directly
+    result = fit_tracks(table, budget=8, seed=3)
+    assert result.indirect.interval_method == BELT
+    lo, hi = result.Pi.interval
+    assert result.Pi and lo <= 0.0136 <= hi and np.isfinite(hi) and hi < 2 * 2 * (0.0127 + 0.01)
+    assert result.D.interval[0] <= 0.01 <= result.D.interval[1]
+
+
+# ----------------------------------------------------------------------------- real clocks
+
+def _regular(frames=1200):
+    return simulated_tracks(0.3, 0.1, frames=frames, save_every=20, seed=11, px_per_la=PX_PER_LA)
+
+
+def test_dropped_frames_are_gaps_not_a_regular_interval():
+    table = _regular()
+    meta = tracks_metadata(table)
+    dropped = table[~table["frame"].isin([300, 301, 302, 700])].copy()
+    dropped["frame"] = dropped.groupby("frame", sort=True).ngroup()        # the decoder numbers frames as it reads
+    dropped = validate_tracks(dropped, metadata=meta)
+    arrays = tracks_to_arrays(dropped)
+    assert arrays.clock["dropped"] == 4 and not arrays.clock["regular"] and len(arrays.frames) == 1200
+    assert not arrays.present[[300, 301, 302, 700]].any() and arrays.present[[299, 303, 699, 701]].all()
+    fit = fit_direct(dropped)
+    assert any("irregular clock: 4 dropped" in w for w in fit.diagnostics["warnings"])
+    ref = fit_direct(table)
+    assert fit.D.value == pytest.approx(ref.D.value, rel=0.02)            # the interval is not stretched
+    # treated as a regular interval, the frames after a drop would be a frame late: a different D
+    naive = validate_tracks(dropped.assign(time=dropped["frame"] / meta.fps), metadata=meta)
+    assert tracks_to_arrays(naive).clock["regular"]
+
+
+def test_repeated_time_stamps_and_duplicated_images_are_kept_once():
+    table = _regular(400)
+    meta = tracks_metadata(table)
+    later = table.assign(frame=table["frame"] + (table["frame"] > 100))
+    rows = table[table["frame"] == 100].assign(frame=101)                 # frame 101 has frame 100's time
+    again = validate_tracks(pd.concat([later, rows]), metadata=meta)
+    arrays = tracks_to_arrays(again)
+    assert arrays.clock["repeated_time"] == 1 and len(arrays.frames) == 400 and arrays.clock["dropped"] == 0
+    dup = table.copy()
+    for c in ("x", "y", "theta"):                                          # frame 201 repeats frame 200
+        dup.loc[dup["frame"] == 201, c] = dup.loc[dup["frame"] == 200, c].to_numpy()
+    dup.attrs["metadata"] = meta.replace(producer="hexbug track")
+    arrays = tracks_to_arrays(dup)
+    assert arrays.clock["duplicated_image"] == 1 and not arrays.present[201]
+    dup.attrs["metadata"] = meta                                           # the simulator's: an exact record
+    assert "duplicated_image" not in tracks_to_arrays(dup).clock          # may stand still
+
+
+def test_time_stamps_off_the_clock_are_a_one_line_error(tmp_path):
+    table = _regular(200)
+    table.loc[table["frame"] == 50, "time"] += 0.4 / tracks_metadata(table).fps
+    with pytest.raises(TracksFileError, match="off the clock"):
+        tracks_to_arrays(validate_tracks(table, metadata=tracks_metadata(table)))
+    path = tmp_path / "t.csv"
+    table.to_csv(path, index=False)
+    out = subprocess.run([sys.executable, "-m", "modelfit.cli", "fit", str(path), "-o", str(tmp_path / "f.json")],
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_a_video_that_drops_frames_is_tracked_on_its_own_clock(tmp_path):
+    """FFmpeg drops two frames; the tracker keeps the container's time stamps and the gap is seen."""
+    import imageio_ffmpeg
+
+    from _scenes import ladder_video
+    from hexbug_tracking.track import track_video
+
+    frames, pos, theta, vis = ladder_video(n_frames=20, width=2, length=4, resolution=(480, 200), px_per_cm=4.0,
+                                           seed=3)
+    path = tmp_path / "drop.mp4"
+    cmd = [imageio_ffmpeg.get_ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "bgr24",
+           "-s", "480x200", "-r", "30", "-i", "-", "-vf", "select='not(eq(n\\,7)+eq(n\\,8))'", "-fps_mode", "vfr",
+           "-c:v", "libx264", "-crf", "12", "-pix_fmt", "yuv420p", str(path)]
+    subprocess.run(cmd, input=b"".join(f.tobytes() for f in frames), check=True)
+    table = track_video(path, width=2, length=4, progress=False)
+    assert tracks_metadata(table).fps == pytest.approx(30.0, rel=1e-3)
+    arrays = tracks_to_arrays(table)
+    assert arrays.clock["dropped"] == 2 and len(arrays.frames) == 20 and not arrays.present[[7, 8]].any()
+    err = np.hypot(arrays.positions[..., 0] - pos[..., 0], arrays.positions[..., 1] - pos[..., 1])
+    assert np.nanmax(err) < 0.5                                           # every frame where it belongs
+
+
+def test_exposure_options_are_checked_once_and_stored(tmp_path):
+    from _scenes import ladder_video
+    from hexbug_tracking.io.tracks import write_tracks
+    from hexbug_tracking.io.video import ArraySource
+    from hexbug_tracking.track import track_video
+
+    frames = ladder_video(n_frames=4, width=2, length=4, resolution=(480, 200), px_per_cm=4.0, seed=1)[0]
+    tracked = track_video(ArraySource(frames), width=2, length=4, exposure=0.4, progress=False)
+    assert tracks_metadata(tracked).camera.exposure == 0.4
+    table = simulated_tracks(0.3, 0.1, frames=300, save_every=20, seed=1)
+    path = tmp_path / "t.parquet"
+    write_tracks(table, path)
+    out = subprocess.run([sys.executable, "-m", "modelfit.cli", "fit", str(path), "--exposure", "2", "-o",
+                          str(tmp_path / "f.json")], capture_output=True, text=True)
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1 and "exposure" in out.stderr
+    assert not (tmp_path / "f.json").exists()
+    assert json.loads(json.dumps(fit_document(fit_tracks(table, budget=0, exposure=0.5))["noise_model"]))[
+        "exposure"] == 0.5
+
+
+@pytest.mark.slow
+def test_the_samples_bias_comes_from_the_codec_not_the_tracker():
+    """The bundled sample's tracked angle increments were 0.985 x the true ones: the H.264 codec's
+    inter-frame prediction pulls a frame's angles towards its neighbours' (the angle error anticorrelates
+    with the increment into the frame); the same frames uncompressed track with a slope of 1."""
+    from hexbug_tracking.io.bundled import sample_data_dir
+    from hexbug_tracking.io.video import ArraySource
+    from hexbug_tracking.track import track_video
+    from modelfit.scenes.h264 import h264_crf, write_h264
+    from modelfit.scenes.recording import scene_video
+    from modelfit.scenes.scene import load_scene
+
+    scene = load_scene(sample_data_dir() / "sample_scene.toml")
+    video, _ = scene_video(scene, frames=300)
+    frames = np.stack([video.get_frame(i) for i in range(len(video))])
+    truth = tracks_to_arrays(video.truth()).theta
+
+    def statistics(source):
+        th = tracks_to_arrays(track_video(source, width=2, length=12, progress=False)).theta
+        err = np.angle(np.exp(1j * (th - truth)))
+        inc, inc_true = (np.angle(np.exp(1j * np.diff(a, axis=0))) for a in (th, truth))
+        slope = float(np.sum(inc * inc_true) / np.sum(inc_true ** 2))
+        return slope, float(np.corrcoef(err[1:].ravel(), inc_true.ravel())[0, 1])
+
+    slope, corr = statistics(ArraySource(frames, fps=30.0))
+    assert slope == pytest.approx(1.0, abs=2e-3) and abs(corr) < 0.05
+    path = write_h264(list(frames), Path(tempfile.mkdtemp()) / "v.mp4", size=(960, 540), fps=30.0,
+                      crf=h264_crf(scene.camera["quality"]))
+    slope, corr = statistics(path)
+    assert slope < 0.992 and corr < -0.15
