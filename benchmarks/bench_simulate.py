@@ -4,9 +4,12 @@ Run ``python benchmarks/bench_simulate.py [--quick] [--outdir DIR]`` (default
 ``benchmarks/results``). Writes
 
 * ``simulate_speed.csv`` (+ ``simulate_speed.png``): ns per node-step, measured side by side in one
-  run, for the W=2 x L=12 ladder (one trajectory), the W=10 x L=60 ladder and 256 replicas of the
-  W=2 ladder, numba kernel against the dense numpy reference (one ``M @ u`` per step), plus W=5 x
-  L=30 for the scaling with N;
+  run, for the W=2 x L=12 ladder (one trajectory), the W=10 x L=60 ladder, 256 replicas of the
+  W=2 ladder and 16 of the W=10 one, numba kernel against the dense numpy reference (one ``M @ u``
+  per step), plus W=5 x L=30 for the scaling with N; the numba kernel also at D = 0 (what the
+  noise costs), and the floor of this CPU: the flops of a node-step at its peak rate plus one
+  normal drawn alone (see :func:`speed`), with the issue's targets (3 ns for replica batches, 6 ns
+  for single trajectories);
 * ``simulate_accuracy.csv`` (+ ``simulate_accuracy.png``): for Euler-Maruyama and stochastic Heun
   and dt from 1e-3 to 5e-2, the strong error of the deterministic (D = 0) trajectory at T = 200
   against a Heun dt = 2.5e-4 reference, and the weak errors of <M_perp^2> and of the spectral peak
@@ -61,46 +64,123 @@ def _timed(fn):
     return out, time.process_time() - t0
 
 
+#: Floating-point operations per node-step of the numba kernels on the ladder (a fused multiply-add
+#: counts 2): M u over 8 nonzero diagonals in groups of 3 (9 slots, 18), velocity and move (8), the
+#: angle increment (6), the noise scale (1), the Taylor turn and renormalisation of n (30); Heun
+#: evaluates the force, the velocity and the turn twice and averages (10 more).
+FLOPS = {"euler": 18 + 8 + 6 + 1 + 30, "heun": 2 * (18 + 8 + 6 + 30) + 1 + 10}
+#: The issue's targets, CPU ns per node-step (float64): replica batches and single trajectories.
+TARGET_NS = {"replicas": 3.0, "single": 6.0}
+
+
+def _clock_ghz() -> float:
+    """The CPU clock from /proc/cpuinfo (GHz), or NaN."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("cpu mhz"):
+                return float(line.split(":")[1]) / 1e3
+    except (OSError, ValueError):
+        pass
+    return float("nan")
+
+
+def normal_draw_ns(lanes: int = 600, steps: int = 20_000) -> dict:
+    """CPU ns of one standard normal of the simulator's noise lanes, alone, and of one SFC64 word alone."""
+    import numba
+
+    from modelfit.model import _noise
+
+    @numba.njit
+    def normals(state, k):
+        n = state.shape[1]
+        z, scale, words = np.empty(n), np.ones(n), np.empty(n, dtype=np.uint64)
+        for _ in range(k):
+            _noise.fill_normals(state, z, scale, words, n, _noise.ZIG_W, _noise.ZIG_K, _noise.ZIG_F)
+        return z[0]
+
+    @numba.njit
+    def words(state, k):
+        a, b, c, w = state[0], state[1], state[2], state[3]
+        acc = np.uint64(0)
+        for _ in range(k):
+            for j in range(a.size):
+                tmp = a[j] + b[j] + w[j]
+                w[j] += np.uint64(1)
+                a[j] = b[j] ^ (b[j] >> np.uint64(11))
+                b[j] = c[j] + (c[j] << np.uint64(3))
+                c[j] = ((c[j] << np.uint64(24)) | (c[j] >> np.uint64(40))) + tmp
+                acc ^= tmp
+        return acc
+
+    state = _noise.seed_lanes([np.random.SeedSequence(0)], lanes)[0]
+    out = {}
+    for name, fn in (("normal_ns", normals), ("sfc64_word_ns", words)):
+        fn(state, 2)
+        best = min(_timed(lambda: fn(state, steps))[1] for _ in range(3))
+        out[name] = best / (steps * lanes) * 1e9
+    return out
+
+
 def speed(quick: bool = False, repeats: int = 3) -> pd.DataFrame:
-    """ns per node-step of both engines for the benchmark cases (compile time excluded).
+    """ns per node-step of both engines for the benchmark cases (compile time excluded), with the floor.
 
     Both engines run side by side in this one process, alternating, ``repeats`` times each; the
     minimum CPU time of the repeats is kept (the least disturbed by other processes on a shared
-    machine). The 1-minute load average before and after each case is recorded.
+    machine). The numba kernel also runs at D = 0 (no draws): the difference is what the noise costs.
+    The floor of a case: its floating-point work at the peak rate of this CPU with the 256-bit
+    vectors LLVM uses here (2 FMA units x 4 doubles x 2 flops per cycle), plus one normal drawn alone
+    (``normal_draw_ns``). The 1-minute load average before and after each case is recorded.
     """
     cases = [  # name, W, L, replicas, numba steps, numpy steps, numpy replicas measured
         ("W2xL12 single", 2, 12, None, 200_000 if quick else 2_000_000, 5_000 if quick else 20_000, None),
         ("W5xL30 single", 5, 30, None, 20_000 if quick else 200_000, 500 if quick else 2_000, None),
         ("W10xL60 single", 10, 60, None, 5_000 if quick else 50_000, 100 if quick else 500, None),
         ("W2xL12 256 replicas", 2, 12, 256, 1_000 if quick else 10_000, 500 if quick else 2_000, 4),
+        ("W10xL60 16 replicas", 10, 60, 16, 300 if quick else 3_000, 50 if quick else 200, 1),
     ]
+    draw = normal_draw_ns()
+    peak_flops_per_ns = 16.0 * _clock_ghz()
     rows = []
     for name, w, l, reps, steps_fast, steps_ref, reps_ref in cases:
         net = Ladder(w, l, spacing=10.0)
         n = net.n_nodes
         for integrator in ("euler", "heun"):
-            kw = dict(pi=PI, noise=1e-3, seed=0, integrator=integrator)
-            simulate_ladder(net, n_steps=10, replicas=reps, **kw)  # compile
+            kw = dict(pi=PI, seed=0, integrator=integrator)
+            simulate_ladder(net, n_steps=10, replicas=reps, noise=1e-3, **kw)  # compile
             load_before = os.getloadavg()[0]
-            sec = sec_ref = np.inf
+            sec = sec_ref = sec_d0 = np.inf
             for _ in range(repeats):
-                _, s = _timed(lambda: simulate_ladder(net, n_steps=steps_fast, save_every=steps_fast // 10,
-                                                      replicas=reps, **kw))
-                sec = min(sec, s)
-                _, s = _timed(lambda: simulate_ladder(net, n_steps=steps_ref, save_every=steps_ref // 10,
-                                                      replicas=reps_ref if reps else None, engine="numpy", **kw))
-                sec_ref = min(sec_ref, s)
+                _, t = _timed(lambda: simulate_ladder(net, n_steps=steps_fast, save_every=steps_fast // 10,
+                                                      replicas=reps, noise=1e-3, **kw))
+                sec = min(sec, t)
+                _, t = _timed(lambda: simulate_ladder(net, n_steps=steps_fast, save_every=steps_fast // 10,
+                                                      replicas=reps, noise=0.0, **kw))
+                sec_d0 = min(sec_d0, t)
+                _, t = _timed(lambda: simulate_ladder(net, n_steps=steps_ref, save_every=steps_ref // 10,
+                                                      replicas=reps_ref if reps else None, engine="numpy",
+                                                      noise=1e-3, **kw))
+                sec_ref = min(sec_ref, t)
             load_after = os.getloadavg()[0]
-            fast = sec / (steps_fast * n * (reps or 1)) * 1e9
+            node_steps = steps_fast * n * (reps or 1)
+            fast, det = sec / node_steps * 1e9, sec_d0 / node_steps * 1e9
             ref = sec_ref / (steps_ref * n * (reps_ref or 1)) * 1e9
+            flop_floor = FLOPS[integrator] / peak_flops_per_ns
+            floor = flop_floor + draw["normal_ns"]
+            target = TARGET_NS["replicas" if reps else "single"]
             rows.append({"case": name, "integrator": integrator, "N": n, "replicas": reps or 1,
                          "numba_steps": steps_fast, "numba_seconds": sec, "numba_ns_per_node_step": fast,
+                         "numba_D0_ns_per_node_step": det, "noise_ns_per_node_step": fast - det,
                          "numpy_steps": steps_ref, "numpy_replicas_measured": reps_ref or 1,
                          "numpy_seconds": sec_ref, "numpy_ns_per_node_step": ref, "speedup": ref / fast,
-                         "repeats": repeats, "load_before": load_before, "load_after": load_after,
-                         "cpus": os.cpu_count(), "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS")})
-            print(f"{name:22s} {integrator:5s} numba {fast:8.2f} ns/node-step   numpy {ref:9.1f}   x{ref / fast:6.0f}"
-                  f"   (load {load_before:.1f} -> {load_after:.1f} on {os.cpu_count()} CPUs)", flush=True)
+                         "flops_per_node_step": FLOPS[integrator], "flop_floor_ns": flop_floor,
+                         "normal_draw_ns": draw["normal_ns"], "sfc64_word_ns": draw["sfc64_word_ns"],
+                         "floor_ns": floor, "ratio_to_floor": fast / floor, "target_ns": target,
+                         "meets_target": bool(fast <= target), "repeats": repeats, "load_before": load_before,
+                         "load_after": load_after, "cpus": os.cpu_count(),
+                         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS")})
+            print(f"{name:22s} {integrator:5s} numba {fast:6.2f} ns/node-step (D=0 {det:5.2f}; floor {floor:4.2f}, "
+                  f"target {target:g})   numpy {ref:8.1f}   x{ref / fast:5.0f}   (load {load_before:.1f} -> "
+                  f"{load_after:.1f} on {os.cpu_count()} CPUs)", flush=True)
     return pd.DataFrame(rows)
 
 
@@ -181,7 +261,9 @@ def _plot_speed(table, path):
     ax.set_ylabel("CPU ns per node-step (Euler, D = 1e-3)")
     ax.set_title(f"min of {int(sub.repeats.iloc[0])} side-by-side repeats; load average "
                  f"{sub.load_before.min():.1f}-{sub.load_after.max():.1f} on {int(sub.cpus.iloc[0])} CPUs", fontsize=8)
-    ax.axhline(10, color="k", ls=":", lw=1, label="target 10 ns")
+    ax.axhline(TARGET_NS["single"], color="k", ls=":", lw=1, label=f"target, single: {TARGET_NS['single']:g} ns")
+    ax.axhline(TARGET_NS["replicas"], color="k", ls="--", lw=1, label=f"target, replicas: {TARGET_NS['replicas']:g} ns")
+    ax.plot(x - 0.2, sub.floor_ns, "_", color="C3", ms=18, mew=2, label="floor (flops at peak + one normal)")
     for xi, s, v in zip(x, sub.speedup, sub.numpy_ns_per_node_step):
         ax.text(xi + 0.2, v * 1.15, f"x{s:.0f}", ha="center", fontsize=8)
     for xi, v in zip(x, sub.numba_ns_per_node_step):

@@ -9,6 +9,7 @@ import pytest
 from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.io.tracks import read_tracks, tracks_metadata, write_tracks
 from hexbug_tracking.lattice import Ladder, dynamical_matrix
+from modelfit.model import _noise
 from modelfit.model.simulate import (
     DEFAULT_SPACING_LA,
     Trajectory,
@@ -115,9 +116,9 @@ def test_replicas_use_spawned_streams(ladder):
     many = simulate_ladder(ladder, seed=5, replicas=3, **kw)
     assert many.u.shape == (3, 11, 24, 2) and many.theta.shape == (3, 11, 24) and many.n_runs == 3
     children = np.random.SeedSequence(5).spawn(3)
-    for r in range(3):
+    for r in range(3):  # the runs of one call advance together (vectorised): equal to rounding
         one = simulate_ladder(ladder, seed=children[r], **kw)
-        assert np.array_equal(many.u[r], one.u) and np.array_equal(many.theta[r], one.theta)
+        assert np.max(np.abs(many.u[r] - one.u)) < 1e-12 and np.max(_angle_diff(many.theta[r], one.theta)) < 1e-12
     assert not np.allclose(many.theta[0], many.theta[1])
     # the numpy engine draws the same numbers
     ref = simulate_ladder(ladder, seed=5, replicas=3, engine="numpy", **kw)
@@ -134,7 +135,7 @@ def test_parameter_sets_in_one_call(ladder):
     assert one.params["pi"] == pis[1] and one.u.shape == (6, 24, 2)
     children = np.random.SeedSequence(2).spawn(4)
     solo = simulate_ladder(ladder, pi=pis[1], noise=1e-2, n_steps=500, save_every=100, seed=children[2])
-    assert np.array_equal(solo.theta, one.theta)
+    assert np.max(_angle_diff(solo.theta, one.theta)) < 1e-12
 
 
 @pytest.mark.parametrize("engine", ["numba", "numpy"])
@@ -155,11 +156,20 @@ def test_zero_noise_draws_no_random_numbers(ladder, engine, integrator):
     assert rng2.bit_generator.state == check.bit_generator.state
 
 
-def test_noise_consumes_one_normal_per_node_and_step(ladder):
+def _noise_of(seed, n_nodes, n_steps, *, theta_draws=True):
+    """The standard normals a run with this seed uses, (n_steps, N), from the numpy reference generator."""
+    rng = np.random.default_rng(seed)
+    if theta_draws:
+        rng.uniform(-np.pi, np.pi, size=n_nodes)
+    lanes = _noise.seed_lanes([np.random.SeedSequence(rng.bit_generator.random_raw(4))], n_nodes)[0]
+    return np.array([_noise.normals_numpy(lanes) for _ in range(n_steps)])
+
+
+def test_noise_seeds_the_lanes_from_four_words_of_the_run_generator(ladder):
     rng = np.random.default_rng(9)
     simulate_ladder(ladder, pi=PI, noise=1e-3, n_steps=100, seed=rng, theta0=np.zeros(24))
     check = np.random.default_rng(9)
-    check.standard_normal(100 * 24)
+    check.bit_generator.random_raw(4)
     assert rng.bit_generator.state == check.bit_generator.state
 
 
@@ -168,7 +178,7 @@ def test_first_euler_step_by_hand(ladder):
     theta0 = np.linspace(-2.5, 2.5, 24)
     dt, noise = 0.01, 0.02
     traj = simulate_ladder(ladder, pi=PI, noise=noise, n_steps=1, dt=dt, seed=4, theta0=theta0)
-    z = np.random.default_rng(4).standard_normal(24)
+    z = _noise_of(4, 24, 1, theta_draws=False)[0]
     assert np.allclose(traj.u[1], dt * PI * np.column_stack([np.cos(theta0), np.sin(theta0)]), rtol=0, atol=1e-15)
     assert np.allclose(traj.theta[1], theta0 + np.sqrt(2 * noise * dt) * z, rtol=0, atol=1e-14)
     # second step: u2 = u1 + dt (Pi n1 - M u1)

@@ -13,6 +13,8 @@ from scipy.signal import welch
 from hexbug_tracking.errors import ParameterError, UnstableTimeStepError
 from hexbug_tracking.lattice import FloppyModeWarning, Ladder, dynamical_matrix, normal_modes
 from hexbug_tracking.observables import polarizations
+from modelfit.model import _noise
+from modelfit.model._kernels import TAYLOR_MAX
 from modelfit.model.simulate import force_balance, simulate_ladder, stability_bound
 
 N = 24
@@ -172,13 +174,21 @@ def test_huge_noise_randomizes(ladder):
     assert np.mean(m_par ** 2) == pytest.approx(1 / (2 * N), rel=0.13)
 
 
-def test_zero_activity_is_pure_rotational_diffusion(ladder):
-    """Pi = 0, u0 = 0: u stays 0 and theta_T - theta_0 is the sum of the drawn increments, exactly."""
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
+def test_zero_activity_is_pure_rotational_diffusion(ladder, engine):
+    """Pi = 0, u0 = 0: u stays 0 and theta_T - theta_0 is the sum of the drawn increments, exactly.
+
+    The increments are the normals of the run's noise lanes (modelfit.model._noise, seeded from four
+    words of the run's generator); sigma = 0.03 turns beyond the Taylor range in a tenth of the steps.
+    """
     theta0 = np.linspace(-3, 3, N)
     noise, dt, n_steps = 0.05, 0.01, 5000
-    traj = simulate_ladder(ladder, pi=0.0, noise=noise, n_steps=n_steps, save_every=n_steps, seed=5, theta0=theta0)
+    traj = simulate_ladder(ladder, pi=0.0, noise=noise, n_steps=n_steps, save_every=n_steps, seed=5, theta0=theta0,
+                           engine=engine)
     assert np.all(traj.u == 0)
-    z = np.random.default_rng(5).standard_normal((n_steps, N))
+    lanes = _noise.seed_lanes([np.random.SeedSequence(np.random.default_rng(5).bit_generator.random_raw(4))], N)[0]
+    z = np.array([_noise.normals_numpy(lanes) for _ in range(n_steps)])
+    assert np.mean(np.sqrt(2 * noise * dt) * np.abs(z) > TAYLOR_MAX) > 0.05
     expected = theta0 + np.sqrt(2 * noise * dt) * z.sum(axis=0)
     assert np.max(np.abs(np.angle(np.exp(1j * (traj.theta[-1] - expected))))) < 1e-11
 

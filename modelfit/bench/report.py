@@ -226,14 +226,22 @@ def _sim_section(d: Path, figdir: Path, stamp: str, quick: bool):
                                 "weak_mperp2_D1e-3": "weak rel err <M_perp^2>",
                                 "weak_peak_freq_D1e-3": "weak rel err f_peak",
                                 "± weak_mperp2_D1e-3": "± (sampling)", "± weak_peak_freq_D1e-3": "± (sampling) "})
-    sp = speed[["case", "integrator", "N", "replicas", "numba_ns_per_node_step", "numpy_ns_per_node_step",
-                "speedup"]].rename(columns={"numba_ns_per_node_step": "numba ns/node-step",
-                                            "numpy_ns_per_node_step": "dense numpy ns/node-step",
-                                            "speedup": "speed ratio to dense numpy"})
+    names = {"numba_ns_per_node_step": "numba ns/node-step", "numba_D0_ns_per_node_step": "numba at D=0",
+             "noise_ns_per_node_step": "noise ns", "floor_ns": "floor ns", "ratio_to_floor": "/ floor",
+             "target_ns": "target ns", "numpy_ns_per_node_step": "dense numpy ns/node-step",
+             "speedup": "speed ratio to dense numpy", "load_before": "load", "load_after": "load after"}
+    sp = speed[[c for c in ["case", "integrator", "N", "replicas", *names] if c in speed]].rename(columns=names)
     one = speed[(speed.case.str.contains("W2xL12 single")) & (speed.integrator == "euler")]
     if len(one):
         head["simulator W2xL12 Euler: numba ns per node-step"] = float(one.numba_ns_per_node_step.iloc[0])
         head["simulator W2xL12 Euler: speed ratio to dense numpy (same run)"] = float(one.speedup.iloc[0])
+    if "floor_ns" in speed:
+        for r in speed[speed.integrator == "euler"].itertuples():
+            if r.case != "W2xL12 single":
+                head[f"simulator {r.case} Euler: numba ns per node-step"] = float(r.numba_ns_per_node_step)
+            head[f"simulator {r.case} Euler: ns per node-step / floor of this CPU"] = float(r.ratio_to_floor)
+        head["simulator: floor, one standard normal of the noise lanes alone (ns)"] = float(
+            speed.normal_draw_ns.iloc[0])
     weak = acc[acc.quantity.str.startswith("weak")]
     resolved = int((weak.error > 2 * weak.stderr).sum())
     text = ["Error against exact references (a Heun run at a much finer dt; see `bench_simulate.py`), against "
@@ -246,7 +254,13 @@ def _sim_section(d: Path, figdir: Path, stamp: str, quick: bool):
                                                      for q, v in on_front.items()),
             "", f"![simulator Pareto](report/{figs[0]})", "", markdown_table(wide), "",
             "Speed, numba kernel against the plain dense numpy reference (one `M @ u` per step) measured in the "
-            "same run:", "", markdown_table(sp)]
+            "same run, CPU ns per node-step at D = 1e-3 (`numba at D=0`: the same run without draws; `noise ns`: "
+            "the difference). The floor of this CPU: the kernel's floating-point operations per node-step "
+            "(`flops_per_node_step` in the CSV: 61 Euler, 135 Heun) at the peak rate of the 256-bit vectors LLVM "
+            "emits here (2 FMA units x 4 doubles x 2 flops per cycle), plus one standard normal drawn alone by the "
+            "noise lanes (one SFC64 word, vectorised, and the ziggurat's fast path, whose two table reads stay "
+            "scalar: LLVM does not emit gathers for this CPU). Targets of issue 17: 3 ns for replica batches, "
+            "6 ns for single trajectories (Euler).", "", markdown_table(sp)]
     return "\n".join(text), head, figs
 
 

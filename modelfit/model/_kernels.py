@@ -17,10 +17,15 @@ Two engines advance the same scheme with the same random numbers:
 * the plain numpy reference (:func:`run_numpy`) keeps ``theta`` itself, evaluates
   ``cos``/``sin`` every step and does a dense ``M @ u`` per step. It exists for the tests.
 
-Both draw the angular noise from the same :class:`numpy.random.Generator` in the same order (one
-standard normal per node and step, node order, step after step; numba's ``Generator`` support
-reproduces numpy's ziggurat bit for bit), so both engines give the same trajectory up to rounding.
-With ``sigma == 0`` neither touches the generator.
+Both draw the angular noise from the same lanes (:mod:`modelfit.model._noise`: one SFC64 lane per
+node and run, a ziggurat on its words; ``fill_normals`` in the kernels, ``normals_numpy`` in the
+reference), one standard normal per node and step, so both engines give the same trajectory up to
+rounding. With ``sigma == 0`` neither touches the lanes.
+
+The diagonal-storage kernel advances all runs (replicas, parameter sets) of a call together: its
+work arrays are *lanes* ``j = i R + r`` (node ``i``, run ``r``), so every loop of a step runs over
+``N R`` contiguous lanes and vectorises across replicas as well as nodes. The CSR and bond-list
+kernels advance the runs one after the other.
 
 Model units: time in gamma/k, length in l_a. State layout as docs/architecture.md: ``u`` is ``(2N,)`` with
 ``x`` of node ``i`` at ``2 i`` and ``y`` at ``2 i + 1``.
@@ -30,6 +35,8 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+
+from ._noise import ZIG_F, ZIG_K, ZIG_W, fill_normals, normals_numpy
 
 __all__ = ["run_numba", "run_numpy", "FORCE_HARMONIC", "FORCE_NONLINEAR"]
 
@@ -99,16 +106,21 @@ def _velocity(u, c, s, pi, kind, indptr, indices, data, bond_i, bond_j, bond_k, 
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _euler_harmonic(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng,
+def _euler_harmonic(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, lanes,
                     indptr, indices, data, mobile, has_pins):
     """Euler-Maruyama with harmonic forces in one fused pass per step (double-buffered u)."""
     n = c.size
     orig = u
     ub = np.empty(2 * n)
     noisy = sigma > 0.0
+    z = np.zeros(n)
+    scale = np.full(n, sigma)
+    words = np.empty(n, dtype=np.uint64)
     swapped = False
     frame = out_start
     for step in range(n_steps):
+        if noisy:
+            fill_normals(lanes, z, scale, words, n, ZIG_W, ZIG_K, ZIG_F)
         for i in range(n):
             ax = 0.0
             for p in range(indptr[2 * i], indptr[2 * i + 1]):
@@ -125,10 +137,7 @@ def _euler_harmonic(u, c, s, n_steps, save_every, out_u, out_theta, out_start, d
                 vy = 0.0
             ub[2 * i] = u[2 * i] + dt * vx
             ub[2 * i + 1] = u[2 * i + 1] + dt * vy
-            d = dt * (ci * vy - si * vx)
-            if noisy:
-                d += sigma * rng.standard_normal()
-            c[i], s[i] = _rotate(ci, si, d)
+            c[i], s[i] = _rotate(ci, si, dt * (ci * vy - si * vx) + z[i])
         u, ub = ub, u
         swapped = not swapped
         if (step + 1) % save_every == 0:
@@ -150,7 +159,7 @@ def _save(u, c, s, out_u, out_theta, frame):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng, heun,
+def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, lanes, heun,
                 kind, indptr, indices, data, bond_i, bond_j, bond_k, bond_l0, ref, mobile, has_pins):
     """Advance (u, c, s) in place by n_steps; store every save_every-th state from out_start + 1."""
     n = c.size
@@ -161,13 +170,14 @@ def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, p
     st = np.empty(n)
     w0 = np.empty(n)
     z = np.zeros(n)
+    scale = np.full(n, sigma)
+    words = np.empty(n, dtype=np.uint64)
     noisy = sigma > 0.0
     half = 0.5 * dt
     frame = out_start
     for step in range(n_steps):
         if noisy:
-            for i in range(n):
-                z[i] = sigma * rng.standard_normal()
+            fill_normals(lanes, z, scale, words, n, ZIG_W, ZIG_K, ZIG_F)
         _velocity(u, c, s, pi, kind, indptr, indices, data, bond_i, bond_j, bond_k, bond_l0, ref, mobile,
                   has_pins, v0)
         if not heun:
@@ -225,37 +235,71 @@ _CHUNK = 8
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _save_flat(up, pad, c, s, out_u, out_theta, frame, stride):
-    for i in range(out_theta.shape[1]):
-        out_u[frame, i, 0] = up[pad + i]
-        out_u[frame, i, 1] = up[stride + pad + i]
-        th = np.arctan2(s[i], c[i])
-        if th <= -np.pi:
-            th = np.pi
-        out_theta[frame, i] = th
+def _save_lanes(up, c, s, out_u, out_theta, frame, xo, yo, n, runs):
+    for r in range(runs):
+        for i in range(n):
+            j = i * runs + r
+            out_u[r, frame, i, 0] = up[xo + j]
+            out_u[r, frame, i, 1] = up[yo + j]
+            th = np.arctan2(s[j], c[j])
+            if th <= -np.pi:
+                th = np.pi
+            out_theta[r, frame, i] = th
+
+
+#: Diagonals of M are summed in groups of this many per store (zero diagonals fill the last group of
+#: a coordinate row): the force pass then stores each lane's force once per group, not per diagonal.
+#: Three fits the ladder (3 diagonals for x, 5 for y: one zero slot in all); :func:`_dia_force` has
+#: exactly three slots.
+_GROUP = 3
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _dia_force(up, m, stride, pad, dst, src, off, dia, f):
-    """f = M u, M in diagonal storage: f[a m + i] += dia[k m + i] u[b stride + pad + off + i] (flat arrays)."""
+def _dia_force(up, f, m, runs, row, pad, gdst, gfirst, gsrc, goff, gdia):
+    """f = M u on lanes ``j = i runs + r``; M in diagonal storage over nodes, the same for every run.
+
+    Group ``g`` adds ``sum_q gdia[(3 g + q) m + i] u_src[(pad + i + off) runs + r]`` (``q < 3``) to
+    ``f_dst[i runs + r]``, or sets it for the first group of its row: one loop over all nodes for a
+    single run, else a loop over the runs for each node (its coefficients read once). ``row`` is the
+    length of one coordinate row of ``up``.
+    """
     mu = np.uint64(m)
-    for i in range(np.uint64(2) * mu):
-        f[i] = 0.0
-    for k in range(dst.size):
+    ru = np.uint64(runs)
+    for g in range(gdst.size):
+        fo = np.uint64(gdst[g] * m * runs)
         # unsigned offsets: numba then adds no negative-index wraparound, and LLVM vectorises
-        fo = np.uint64(dst[k] * m)
-        uo = np.uint64(src[k] * stride + pad + off[k])
-        do = np.uint64(k * m)
-        for i in range(mu):
-            f[fo + i] += dia[do + i] * up[uo + i]
+        u0 = np.uint64(gsrc[3 * g] * row + (pad + goff[3 * g]) * runs)
+        u1 = np.uint64(gsrc[3 * g + 1] * row + (pad + goff[3 * g + 1]) * runs)
+        u2 = np.uint64(gsrc[3 * g + 2] * row + (pad + goff[3 * g + 2]) * runs)
+        d0 = np.uint64(3 * g * m)
+        d1 = d0 + mu
+        d2 = d1 + mu
+        first = gfirst[g]
+        if runs == 1:
+            if first:
+                for i in range(mu):
+                    f[fo + i] = gdia[d0 + i] * up[u0 + i] + gdia[d1 + i] * up[u1 + i] + gdia[d2 + i] * up[u2 + i]
+            else:
+                for i in range(mu):
+                    f[fo + i] += gdia[d0 + i] * up[u0 + i] + gdia[d1 + i] * up[u1 + i] + gdia[d2 + i] * up[u2 + i]
+        else:
+            for i in range(mu):
+                c0 = gdia[d0 + i]
+                c1 = gdia[d1 + i]
+                c2 = gdia[d2 + i]
+                b = i * ru
+                if first:
+                    for r in range(ru):
+                        f[fo + b + r] = c0 * up[u0 + b + r] + c1 * up[u1 + b + r] + c2 * up[u2 + b + r]
+                else:
+                    for r in range(ru):
+                        f[fo + b + r] += c0 * up[u0 + b + r] + c1 * up[u1 + b + r] + c2 * up[u2 + b + r]
 
 
 @numba.njit(cache=True, inline="always", error_model="numpy")
-def _rotate_all(c, s, d, m):
-    """Turn every (c[i], s[i]) by d[i] in place: Taylor when all |d| are small (vectorised), else per node."""
-    big = 0
-    for i in range(m):
-        big += abs(d[i]) > TAYLOR_MAX
+def _rotate_all(c, s, d, m, big):
+    """Turn every (c[i], s[i]) by d[i] in place: Taylor when no |d| is large (``big == 0``, vectorised),
+    else per node."""
     if big == 0:
         for i in range(m):
             c[i], s[i] = _rotate_small(c[i], s[i], d[i])
@@ -268,100 +312,109 @@ def _rotate_all(c, s, d, m):
 
 
 @numba.njit(cache=True, error_model="numpy", fastmath={"contract"})
-def _run_dia(u, c0, s0, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, rng, heun, pad, dst,
-             src, off, dia, mob):
-    """Euler or Heun with harmonic forces, M in diagonal storage, x and y of all nodes in separate rows.
+def _run_dia(up, c_in, s_in, lanes, n_steps, save_every, out_u, out_theta, out_start, dt, pm, scale, noisy, heun, pad,
+             gdst, gfirst, gsrc, goff, gdia, n, m, runs):
+    """Euler or Heun with harmonic forces, M in diagonal storage, all runs at once on lanes ``j = i runs + r``.
 
-    Flat 1-D work arrays, no views in the loop; ``dia`` (K * m,) and ``mob`` (m,) are padded to
-    ``m``, a multiple of ``_CHUNK`` nodes, with zeros. Every inner loop runs over the nodes with unit
-    stride (vectorised by LLVM). The noise is drawn first, node by node, exactly as the other engines
-    draw it. Only floating-point contraction (FMA) is allowed, which changes results by rounding.
+    ``up`` (2 row,) holds x then y of every lane, ``row = (m + 2 pad) runs``, lane ``j`` at
+    ``pad runs + j`` of its row, with ``pad runs`` zeros on both sides; ``c_in``, ``s_in`` (m runs,)
+    the polarity (Euler turns it into a second buffer and back, step after step); ``pm`` (m runs,)
+    the activity Pi of the lane's run times its node's mobility (0 for pinned and padding nodes,
+    whose rows of M are zero); ``scale`` (n runs,) sigma of the lane's run;
+    ``lanes`` (4, n runs) the noise generators. Every inner loop runs over contiguous lanes
+    (vectorised by LLVM). The noise is drawn first, one normal per lane, as the other engines draw
+    it. Only floating-point contraction (FMA) is allowed, which changes results by rounding.
     """
-    n = c0.size
-    m = mob.size
-    stride = m + 2 * pad
-    up = np.zeros(2 * stride)
-    c = np.ones(m)
-    s = np.zeros(m)
-    for i in range(n):
-        up[pad + i] = u[2 * i]
-        up[stride + pad + i] = u[2 * i + 1]
-        c[i] = c0[i]
-        s[i] = s0[i]
-    f = np.empty(2 * m)
-    z = np.zeros(m)
-    d = np.empty(m)
-    ut = np.zeros(2 * stride)
-    ct = np.empty(m)
-    st = np.empty(m)
-    v0 = np.empty(2 * m)
-    w0 = np.empty(m)
-    noisy = sigma > 0.0
+    width = m * runs
+    row = (m + 2 * pad) * runs
+    c = c_in
+    s = s_in
+    f = np.empty(2 * width)
+    z = np.zeros(width)
+    words = np.empty(n * runs, dtype=np.uint64)
+    d = np.empty(width)
+    ut = np.zeros(2 * row)
+    ct = np.empty(width)
+    st = np.empty(width)
+    v0 = np.empty(2 * width)
+    w0 = np.empty(width)
     half = 0.5 * dt
-    mu = np.uint64(m)  # unsigned indices below: no wraparound code, vectorised loops
-    xo = np.uint64(pad)
-    yo = np.uint64(stride + pad)
+    wu = np.uint64(width)  # unsigned indices below: no wraparound code, vectorised loops
+    xo = np.uint64(pad * runs)
+    yo = np.uint64(row + pad * runs)
     frame = out_start
     next_save = save_every
     for step in range(1, n_steps + 1):
         if noisy:
-            for i in range(n):
-                z[i] = sigma * rng.standard_normal()
-        _dia_force(up, m, stride, pad, dst, src, off, dia, f)
-        if not heun:
-            for i in range(mu):
-                ci = c[i]
-                si = s[i]
-                vx = (pi * ci - f[i]) * mob[i]
-                vy = (pi * si - f[mu + i]) * mob[i]
-                up[xo + i] += dt * vx
-                up[yo + i] += dt * vy
-                d[i] = dt * (ci * vy - si * vx) + z[i]
-            _rotate_all(c, s, d, m)
+            fill_normals(lanes, z, scale, words, n * runs, ZIG_W, ZIG_K, ZIG_F)
+        _dia_force(up, f, m, runs, row, pad, gdst, gfirst, gsrc, goff, gdia)
+        big = 0
+        if not heun:  # one pass: move, and turn into the other polarity buffer (Taylor; exact where |d| is large)
+            for j in range(wu):
+                ci = c[j]
+                si = s[j]
+                vx = pm[j] * ci - f[j]
+                vy = pm[j] * si - f[wu + j]
+                up[xo + j] += dt * vx
+                up[yo + j] += dt * vy
+                dj = dt * (ci * vy - si * vx) + z[j]
+                d[j] = dj
+                big += abs(dj) > TAYLOR_MAX
+                ct[j], st[j] = _rotate_small(ci, si, dj)
+            if big:
+                for j in range(width):
+                    if abs(d[j]) > TAYLOR_MAX:
+                        ct[j], st[j] = _rotate(c[j], s[j], d[j])
+            c, ct = ct, c
+            s, st = st, s
         else:
-            for i in range(mu):
-                ci = c[i]
-                si = s[i]
-                vx = (pi * ci - f[i]) * mob[i]
-                vy = (pi * si - f[mu + i]) * mob[i]
-                v0[i] = vx
-                v0[mu + i] = vy
-                ut[xo + i] = up[xo + i] + dt * vx
-                ut[yo + i] = up[yo + i] + dt * vy
+            for j in range(wu):
+                ci = c[j]
+                si = s[j]
+                vx = pm[j] * ci - f[j]
+                vy = pm[j] * si - f[wu + j]
+                v0[j] = vx
+                v0[wu + j] = vy
+                ut[xo + j] = up[xo + j] + dt * vx
+                ut[yo + j] = up[yo + j] + dt * vy
                 w = ci * vy - si * vx
-                w0[i] = w
-                d[i] = dt * w + z[i]
-                ct[i] = ci
-                st[i] = si
-            _rotate_all(ct, st, d, m)
-            _dia_force(ut, m, stride, pad, dst, src, off, dia, f)
-            for i in range(mu):
-                ci = ct[i]
-                si = st[i]
-                vx = (pi * ci - f[i]) * mob[i]
-                vy = (pi * si - f[mu + i]) * mob[i]
+                w0[j] = w
+                dj = dt * w + z[j]
+                d[j] = dj
+                big += abs(dj) > TAYLOR_MAX
+                ct[j] = ci
+                st[j] = si
+            _rotate_all(ct, st, d, width, big)
+            _dia_force(ut, f, m, runs, row, pad, gdst, gfirst, gsrc, goff, gdia)
+            big = 0
+            for j in range(wu):
+                ci = ct[j]
+                si = st[j]
+                vx = pm[j] * ci - f[j]
+                vy = pm[j] * si - f[wu + j]
                 w1 = ci * vy - si * vx
-                up[xo + i] += half * (v0[i] + vx)
-                up[yo + i] += half * (v0[mu + i] + vy)
-                d[i] = half * (w0[i] + w1) + z[i]
-            _rotate_all(c, s, d, m)
+                up[xo + j] += half * (v0[j] + vx)
+                up[yo + j] += half * (v0[wu + j] + vy)
+                dj = half * (w0[j] + w1) + z[j]
+                d[j] = dj
+                big += abs(dj) > TAYLOR_MAX
+            _rotate_all(c, s, d, width, big)
         if step == next_save:
             next_save += save_every
             frame += 1
-            _save_flat(up, pad, c, s, out_u, out_theta, frame, stride)
-    for i in range(n):
-        u[2 * i] = up[pad + i]
-        u[2 * i + 1] = up[stride + pad + i]
-        c0[i] = c[i]
-        s0[i] = s[i]
+            _save_lanes(up, c, s, out_u, out_theta, frame, xo, yo, n, runs)
+    if c is not c_in:  # the polarity ended in the other buffer
+        c_in[:] = c
+        s_in[:] = s
 
 
 def _dia_arrays(forces):
     """Diagonal storage of M on the split layout (x row, y row), or None when it would be too sparse.
 
-    Returns ``(pad, dst, src, off, dia)``: diagonal ``k`` adds ``dia[k, i] * u_src[i + off[k]]`` to
+    Returns ``(pad, gdst, gfirst, gsrc, goff, gdia)``: the diagonals in groups of :data:`_GROUP` (see
+    :func:`_dia_force`); slot ``q`` of group ``g`` adds ``gdia[4 g + q, i] * u_src[i + off]`` to
     ``f_dst[i]`` (``src``, ``dst`` 0 for x, 1 for y); ``pad = max |off|`` zeros sit on both sides of u.
-    Cached in ``forces``.
+    Cached in ``forces``, with ``forces["_mob"]``: the mobility of each (padded) node.
     """
     if "_dia" in forces:
         return forces["_dia"]
@@ -376,65 +429,105 @@ def _dia_arrays(forces):
     uniq, which = np.unique(keys, axis=0, return_inverse=True) if len(keys) else (np.zeros((0, 3), np.int64), None)
     result = None
     if len(keys) == 0 or len(uniq) * n <= _DIA_FILL_MAX * len(vals):
-        dia = np.zeros((len(uniq), -(-n // _CHUNK) * _CHUNK))
+        m = -(-n // _CHUNK) * _CHUNK
+        dia = np.zeros((len(uniq), m))
         if len(keys):
             np.add.at(dia, (np.ravel(which), i), vals)
-        off = np.ascontiguousarray(uniq[:, 2], dtype=np.int64)
-        pad = int(np.max(np.abs(off))) if len(off) else 0
-        result = (pad, np.ascontiguousarray(uniq[:, 0], dtype=np.int64), np.ascontiguousarray(uniq[:, 1], dtype=np.int64),
-                  off, dia)
-        forces["_mob"] = mob = np.zeros(dia.shape[1])
+        pad = int(np.max(np.abs(uniq[:, 2]))) if len(uniq) else 0
+        gdst, gfirst, slots, coef = [], [], [], []
+        for row in (0, 1):  # the diagonals of each coordinate row of f, in groups of _GROUP (zero-filled)
+            mine = np.flatnonzero(uniq[:, 0] == row)
+            for start in range(0, max(len(mine), 1), _GROUP):
+                part = mine[start:start + _GROUP]
+                gdst.append(row)
+                gfirst.append(start == 0)
+                for q in range(_GROUP):
+                    slots.append(uniq[part[q], 1:] if q < len(part) else (0, 0))
+                    coef.append(dia[part[q]] if q < len(part) else np.zeros(m))
+        slots = np.array(slots, dtype=np.int64).reshape(-1, 2)
+        result = (pad, np.array(gdst, dtype=np.int64), np.array(gfirst, dtype=np.bool_),
+                  np.ascontiguousarray(slots[:, 0]), np.ascontiguousarray(slots[:, 1]), np.concatenate(coef))
+        forces["_mob"] = mob = np.zeros(m)
         mob[:n] = forces["mobile"]
     forces["_dia"] = result
     return result
 
 
-def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, rng, heun, forces):
-    """Advance the state ``u`` (2N,) and ``n`` (N, 2) in place by ``n_steps`` steps (numba engine).
+def _run_dia_runs(u, n, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, lanes, heun, forces, dia):
+    """Pack R runs into the lane layout of :func:`_run_dia`, advance them, unpack (arguments of :func:`run_numba`)."""
+    runs, nodes = n.shape[:2]
+    pad = dia[0]
+    mob = forces["_mob"]
+    m = mob.size
+    up = np.zeros((2, m + 2 * pad, runs))
+    up[0, pad:pad + nodes] = u[:, 0::2].T
+    up[1, pad:pad + nodes] = u[:, 1::2].T
+    c = np.ones((m, runs))
+    s = np.zeros((m, runs))
+    c[:nodes] = n[:, :, 0].T
+    s[:nodes] = n[:, :, 1].T
+    pm = np.ascontiguousarray((mob[:, None] * pi[None, :]).ravel())
+    scale = np.ascontiguousarray(np.broadcast_to(sigma, (nodes, runs)).ravel())
+    flat = np.ascontiguousarray(lanes.transpose(1, 2, 0).reshape(4, nodes * runs))
+    up, c, s = up.ravel(), c.ravel(), s.ravel()
+    _run_dia(up, c, s, flat, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt), pm, scale,
+             bool(np.any(sigma > 0)), bool(heun), *dia, nodes, m, runs)
+    up = up.reshape(2, m + 2 * pad, runs)
+    u[:, 0::2] = up[0, pad:pad + nodes].T
+    u[:, 1::2] = up[1, pad:pad + nodes].T
+    n[:, :, 0] = c.reshape(m, runs)[:nodes].T
+    n[:, :, 1] = s.reshape(m, runs)[:nodes].T
+    lanes[:] = flat.reshape(4, nodes, runs).transpose(2, 0, 1)
+
+
+def run_numba(u, n, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, lanes, heun, forces):
+    """Advance the states of R runs in place by ``n_steps`` steps (numba engine).
 
     Parameters
     ----------
-    u : (2N,) float array, l_a
+    u : (R, 2N) float array, l_a
         Displacements, node by node; updated in place.
-    n : (N, 2) float array
+    n : (R, N, 2) float array
         Unit polarity vectors ``(cos theta, sin theta)``; updated in place.
     n_steps, save_every : int
         Steps to take; a state is written every ``save_every`` steps (``n_steps`` must be a multiple).
-    out_u : (T, N, 2) float array, out_theta : (T, N) float array
+    out_u : (R, T, N, 2) float array, out_theta : (R, T, N) float array
         Output; frames ``out_start + 1 ...`` are written.
-    dt, pi, sigma : float
-        Time step (gamma/k), activity Pi, and ``sqrt(2 D dt)``.
-    rng : numpy.random.Generator
-        Source of the angular noise; not touched when ``sigma == 0``.
+    dt : float
+        Time step (gamma/k).
+    pi, sigma : (R,) float arrays
+        Activity Pi and ``sqrt(2 D dt)`` of each run.
+    lanes : (R, 4, N) uint64 array
+        The noise generators of each run (:func:`modelfit.model._noise.seed_lanes`), updated in place;
+        not touched when every ``sigma`` is 0.
     heun : bool
         Stochastic Heun (predictor-corrector) instead of Euler-Maruyama.
     forces : dict
         Arrays from :func:`modelfit.model.simulate._force_arrays`.
     """
-    c = np.ascontiguousarray(n[:, 0])
-    s = np.ascontiguousarray(n[:, 1])
+    runs, nodes = n.shape[:2]
+    pi = np.asarray(pi, dtype=float)
+    sigma = np.asarray(sigma, dtype=float)
     dia = _dia_arrays(forces) if forces["kind"] == FORCE_HARMONIC else None
     if dia is not None:
-        pad, dst, src, off, data = dia
-        mob = forces["_mob"]
-        _run_dia(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt), float(pi),
-                 float(sigma), rng, bool(heun), pad, dst, src, off, data.ravel(), mob)
-        n[:, 0] = c
-        n[:, 1] = s
+        _run_dia_runs(u, n, n_steps, save_every, out_u, out_theta, out_start, dt, pi, sigma, lanes, heun, forces, dia)
         return
-    if not heun and forces["kind"] == FORCE_HARMONIC:
-        _euler_harmonic(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt),
-                        float(pi), float(sigma), rng, forces["indptr"], forces["indices"], forces["data"],
+    for r in range(runs):  # CSR and bond-list kernels: one run after the other
+        c = np.ascontiguousarray(n[r, :, 0])
+        s = np.ascontiguousarray(n[r, :, 1])
+        ur = np.ascontiguousarray(u[r])
+        args = (ur, c, s, int(n_steps), int(save_every), out_u[r], out_theta[r], int(out_start), float(dt),
+                float(pi[r]), float(sigma[r]), lanes[r])
+        if not heun and forces["kind"] == FORCE_HARMONIC:
+            _euler_harmonic(*args, forces["indptr"], forces["indices"], forces["data"], forces["mobile"],
+                            forces["has_pins"])
+        else:
+            _run_kernel(*args, bool(heun), forces["kind"], forces["indptr"], forces["indices"], forces["data"],
+                        forces["bond_i"], forces["bond_j"], forces["bond_k"], forces["bond_l0"], forces["ref"],
                         forces["mobile"], forces["has_pins"])
-        n[:, 0] = c
-        n[:, 1] = s
-        return
-    _run_kernel(u, c, s, int(n_steps), int(save_every), out_u, out_theta, int(out_start), float(dt), float(pi),
-                float(sigma), rng, bool(heun), forces["kind"], forces["indptr"], forces["indices"], forces["data"],
-                forces["bond_i"], forces["bond_j"], forces["bond_k"], forces["bond_l0"], forces["ref"],
-                forces["mobile"], forces["has_pins"])
-    n[:, 0] = c
-    n[:, 1] = s
+        u[r] = ur
+        n[r, :, 0] = c
+        n[r, :, 1] = s
 
 
 def _velocity_numpy(u, theta, pi, forces):
@@ -465,28 +558,31 @@ def _wrap(theta):
     return np.where(out <= -np.pi, np.pi, out)
 
 
-def run_numpy(u, theta, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, rng, heun, forces):
+def run_numpy(u, theta, n_steps, save_every, out_u, out_theta, out_start, *, dt, pi, sigma, lanes, heun, forces):
     """The plain numpy reference: the same scheme on ``theta`` itself, dense ``M @ u`` every step.
 
-    Same arguments as :func:`run_numba`, except ``theta`` (N,) (radians, updated in place) instead of
-    ``n``. Draws ``rng.standard_normal(N)`` once per step when ``sigma > 0``, exactly the numbers the
-    numba kernel draws.
+    Same arguments as :func:`run_numba`, except ``theta`` (R, N) (radians, updated in place) instead
+    of ``n``. Run after run, draws one normal per node and step from the run's lanes
+    (:func:`modelfit.model._noise.normals_numpy`) when its ``sigma > 0``: exactly the numbers the
+    numba kernels draw.
     """
-    frame = out_start
-    nn = len(theta)
-    for step in range(int(n_steps)):
-        z = sigma * rng.standard_normal(nn) if sigma > 0 else np.zeros(nn)
-        v0, w0 = _velocity_numpy(u, theta, pi, forces)
-        if not heun:
-            u += dt * v0
-            theta[:] = _wrap(theta + dt * w0 + z)
-        else:
-            ut = u + dt * v0
-            tt = theta + dt * w0 + z
-            v1, w1 = _velocity_numpy(ut, tt, pi, forces)
-            u += 0.5 * dt * (v0 + v1)
-            theta[:] = _wrap(theta + 0.5 * dt * (w0 + w1) + z)
-        if (step + 1) % save_every == 0:
-            frame += 1
-            out_u[frame] = u.reshape(nn, 2)
-            out_theta[frame] = theta
+    nn = theta.shape[1]
+    for r in range(theta.shape[0]):
+        frame = out_start
+        ur, th, pr, sr = u[r], theta[r], float(pi[r]), float(sigma[r])
+        for step in range(int(n_steps)):
+            z = sr * normals_numpy(lanes[r]) if sr > 0 else np.zeros(nn)
+            v0, w0 = _velocity_numpy(ur, th, pr, forces)
+            if not heun:
+                ur += dt * v0
+                th[:] = _wrap(th + dt * w0 + z)
+            else:
+                ut = ur + dt * v0
+                tt = th + dt * w0 + z
+                v1, w1 = _velocity_numpy(ut, tt, pr, forces)
+                ur += 0.5 * dt * (v0 + v1)
+                th[:] = _wrap(th + 0.5 * dt * (w0 + w1) + z)
+            if (step + 1) % save_every == 0:
+                frame += 1
+                out_u[r, frame] = ur.reshape(nn, 2)
+                out_theta[r, frame] = th

@@ -20,9 +20,12 @@ Choices made here (documented once):
 * **Angles.** The numba engine keeps ``n`` as a unit vector turned by each step's angle increment
   (``|n| = 1`` to rounding, renormalised each step); ``theta = atan2(n_y, n_x)`` is wrapped to
   (-pi, pi] in the output.
-* **Randomness.** ``D = 0`` draws no random numbers in the dynamics; the paper's initial state
-  (``u = 0``, uniform random orientations) draws N uniforms unless ``theta0`` is given. Replicas and
-  parameter sets get their own streams ``np.random.SeedSequence(seed).spawn(R)``.
+* **Randomness.** Each run has a numpy ``Generator``; replicas and parameter sets get their own,
+  ``np.random.SeedSequence(seed).spawn(R)``. The paper's initial state (``u = 0``, uniform random
+  orientations) draws N uniforms from it unless ``theta0`` is given. The angular noise then comes
+  from one SFC64 lane per node (:mod:`modelfit.model._noise`: numpy's ``SFC64``, bit for bit, and a
+  ziggurat; both engines draw the same numbers), seeded from a ``SeedSequence`` of four words of the
+  run's generator. ``D = 0`` draws no random numbers in the dynamics.
 * **Extras** are built only when asked: ``nonlinear=True`` (geometric springs from the network's
   bonds and rest lengths instead of ``M``), ``pinned=`` (nodes held at ``u = 0``; their polarity
   still diffuses).
@@ -46,7 +49,7 @@ from hexbug_tracking.io.tracks import tracks_from_arrays, wrap_angle
 from hexbug_tracking.lattice import ZERO_MODE_TOL, FloppyModeWarning, SpringNetwork, dynamical_matrix
 from hexbug_tracking.progress import progress as progress_bar
 
-from . import _kernels
+from . import _kernels, _noise
 
 __all__ = [
     "Trajectory",
@@ -222,6 +225,12 @@ def _generators(seed, n_runs: int, single: bool):
     return [np.random.default_rng(s) for s in seq.spawn(n_runs)]
 
 
+def _noise_seed(rng: np.random.Generator) -> np.random.SeedSequence:
+    """The seed of a run's angular-noise lanes (:mod:`modelfit.model._noise`, one SFC64 lane per node):
+    a SeedSequence of four words drawn from the run's generator, after its initial state."""
+    return np.random.SeedSequence(rng.bit_generator.random_raw(4))
+
+
 def _initial_state(network, rng, theta0, u0, r):
     n = network.n_nodes
     if theta0 is None:
@@ -264,7 +273,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
         Store every ``save_every``-th state (plus the initial one).
     seed : int, SeedSequence, Generator or None
         Seed of the run. With several runs, run ``r`` uses ``SeedSequence(seed).spawn(R)[r]``
-        (``Generator.spawn`` for a Generator). Same seed, same trajectory, bit for bit.
+        (``Generator.spawn`` for a Generator), and equals the single run with that seed to
+        rounding (the runs of a call advance together, in a vectorised kernel). Same call, same
+        trajectory, bit for bit.
     integrator : {"euler", "heun"}
         Euler-Maruyama or stochastic Heun.
     theta0 : (N,) or (R, N) array, radians, optional
@@ -348,40 +359,44 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     n_frames = n_steps // save_every + 1
     out_u = np.empty((n_runs, n_frames, n, 2))
     out_theta = np.empty((n_runs, n_frames, n))
-    u_final = np.empty((n_runs, 2 * n))
-    n_final = np.empty((n_runs, n, 2))
+    u = np.empty((n_runs, 2 * n))
+    theta = np.empty((n_runs, n))
+    seeds = {}
+    for r in range(n_runs):
+        u[r], theta[r] = _initial_state(network, rngs[r], theta0, u0, r)
+        if noise_runs[r] > 0:
+            seeds[r] = _noise_seed(rngs[r])
+    lanes = np.zeros((n_runs, 4, n), dtype=np.uint64)
+    lanes[list(seeds)] = _noise.seed_lanes(seeds.values(), n)
+    out_u[:, 0] = u.reshape(n_runs, n, 2)
+    out_theta[:, 0] = wrap_angle(theta)
+    sigma = np.sqrt(2.0 * noise_runs * dt)
+    state = np.stack([np.cos(theta), np.sin(theta)], axis=-1) if engine == "numba" else theta.copy()
+    run = _kernels.run_numba if engine == "numba" else _kernels.run_numpy
+    kw = dict(dt=dt, pi=pi_runs, sigma=sigma, lanes=lanes, heun=integrator == "heun", forces=forces)
     chunk_frames = max(1, (n_frames - 1) // 100) if progress else n_frames - 1
     bar = None
     if progress:
         bar = progress_bar(total=n_runs * (burn_in + n_steps), desc="simulate", unit="step", unit_scale=True)
     try:
-        for r in range(n_runs):
-            u, theta = _initial_state(network, rngs[r], theta0, u0, r)
-            out_u[r, 0] = u.reshape(n, 2)
-            out_theta[r, 0] = wrap_angle(theta)
-            sigma = float(np.sqrt(2.0 * noise_runs[r] * dt))
-            state = np.column_stack([np.cos(theta), np.sin(theta)]) if engine == "numba" else theta.copy()
-            run = _kernels.run_numba if engine == "numba" else _kernels.run_numpy
-            if burn_in:  # the transient: one save at its end, into a scratch pair of frames
-                scratch_u, scratch_theta = np.empty((2, n, 2)), np.empty((2, n))
-                run(u, state, burn_in, burn_in, scratch_u, scratch_theta, 0, dt=dt, pi=float(pi_runs[r]),
-                    sigma=sigma, rng=rngs[r], heun=integrator == "heun", forces=forces)
-                out_u[r, 0], out_theta[r, 0] = scratch_u[1], scratch_theta[1]
-                if bar is not None:
-                    bar.update(burn_in)
-            done = 0
-            while done < n_frames - 1:
-                frames = min(chunk_frames, n_frames - 1 - done)
-                run(u, state, frames * save_every, save_every, out_u[r], out_theta[r], done, dt=dt,
-                    pi=float(pi_runs[r]), sigma=sigma, rng=rngs[r], heun=integrator == "heun", forces=forces)
-                done += frames
-                if bar is not None:
-                    bar.update(frames * save_every)
-            u_final[r] = u
-            n_final[r] = state if engine == "numba" else np.column_stack([np.cos(state), np.sin(state)])
+        if burn_in:  # the transient: one save at its end, into a scratch pair of frames
+            scratch_u, scratch_theta = np.empty((n_runs, 2, n, 2)), np.empty((n_runs, 2, n))
+            run(u, state, burn_in, burn_in, scratch_u, scratch_theta, 0, **kw)
+            out_u[:, 0], out_theta[:, 0] = scratch_u[:, 1], scratch_theta[:, 1]
+            if bar is not None:
+                bar.update(n_runs * burn_in)
+        done = 0
+        while done < n_frames - 1:  # all runs together, in chunks of frames for the progress bar
+            frames = min(chunk_frames, n_frames - 1 - done)
+            run(u, state, frames * save_every, save_every, out_u, out_theta, done, **kw)
+            done += frames
+            if bar is not None:
+                bar.update(n_runs * frames * save_every)
     finally:
         if bar is not None:
             bar.close()
+    u_final = u
+    n_final = state if engine == "numba" else np.stack([np.cos(state), np.sin(state)], axis=-1)
     t = (np.arange(n_frames) + burn_in / save_every) * (save_every * dt)
     params = {"pi": pi_runs.tolist(), "noise": noise_runs.tolist(), "dt": float(dt), "n_steps": n_steps,
               "burn_in": burn_in,
