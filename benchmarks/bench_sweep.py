@@ -1,29 +1,40 @@
-"""Sweep engine throughput: tasks per second serially, on 1 and on 2 local Dask workers.
+"""Sweep engine throughput: tasks per second serially and on 1, 2 and 3 local Dask workers.
 
 Run:  python benchmarks/bench_sweep.py [--quick] [--outdir DIR]
-(writes DIR/sweep_speed.csv and DIR/sweep_speed.png; default DIR = benchmarks/results)
+(writes DIR/sweep_speed.csv, drawn by the ``hexbug bench`` report; default DIR = benchmarks/results)
 
 The sweep is ``sweeps/smoke.toml`` (W = 2, L = 12 ladder, three activities, D = 6e-3) with more
 replicas and a longer run in the full benchmark, so that a task costs about a second rather than a
 few milliseconds. Measured side by side in one run, each on a fresh output folder:
 
 - ``serial``: :func:`modelfit.sweeps.sweep.run_sweep` with ``serial=True`` in this process (the baseline);
-- ``local-1`` and ``local-2``: a :class:`~dask.distributed.LocalCluster` of 1 and 2 single-threaded
-  worker processes from :func:`modelfit.sweeps.batch.open_client`, passed to ``run_sweep(client=...)``.
+- ``local-1``, ``local-2``, ``local-3``: a :class:`~dask.distributed.LocalCluster` of 1, 2 and 3
+  single-threaded worker processes from :func:`modelfit.sweeps.batch.open_client`, passed to
+  ``run_sweep(client=...)`` with the default batching (about four batches of tasks per worker); on
+  2 cores, 3 workers show where the curve flattens;
+- ``local-2 unbatched``: 2 workers, one task per submission (``batch_size=1``): what batching buys.
 
-Each mode first runs a small warm-up sweep (other seed, so other task ids) on the same client, so
-numba compilation and imports in fresh workers are counted in ``warmup_s`` and not in the timed run;
-the start-up of the cluster is ``cluster_start_s``. ``tasks_per_s`` = tasks / wall time of the timed
-``run_sweep`` (merging and writing the Parquet files included); ``ratio_to_serial`` divides it by
-the serial rate of the same run. ``task_cpu_s`` is the mean CPU time of one task on its worker.
-The 1-minute load average is recorded with each row: on a shared machine the rates scale with it.
+One core per process everywhere: Dask's workers run single-threaded BLAS, and so does this process
+(set here before numpy is imported); a serial run with a 2-thread BLAS would use a second core for
+the mode projections of each task and would not be a one-core baseline. Each mode first runs a
+small warm-up sweep (other seed, so other task ids) on the same client, so numba compilation and
+imports in fresh workers are counted in ``warmup_s`` and not in the timed run; the start-up of the
+cluster is ``cluster_start_s``. ``tasks_per_s`` = tasks / wall time of the timed ``run_sweep``
+(merging and writing the Parquet files included); ``ratio_to_serial`` divides it by the serial rate
+of the same run, ``efficiency`` by the number of workers as well. ``task_cpu_s`` is the mean CPU time
+of one task on its worker. The 1-minute load average is recorded with each row: on a shared machine
+the rates scale with it.
 """
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 import argparse
 import dataclasses
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -41,17 +52,17 @@ def _sweeps(quick: bool):
     from modelfit.sweeps.sweep import load_sweep
 
     base = load_sweep(SWEEP_FILE)
-    replicas, duration = (2, 1000.0) if quick else (6, 10_000.0)
+    replicas, duration = (2, 1000.0) if quick else (8, 10_000.0)
     timed = dataclasses.replace(base, replicas=replicas, run={**base.run, "duration": duration})
     warm = dataclasses.replace(base, seed=base.seed + 1, replicas=1, run={**base.run, "duration": 200.0})
     return timed, warm
 
 
-def _timed_run(sweep, outdir, client=None, serial=False):
+def _timed_run(sweep, outdir, client=None, serial=False, batch_size=None):
     from modelfit.sweeps.sweep import run_sweep
 
     t0 = time.perf_counter()
-    result = run_sweep(sweep, outdir, client=client, serial=serial, progress=False)
+    result = run_sweep(sweep, outdir, client=client, serial=serial, progress=False, batch_size=batch_size)
     wall = time.perf_counter() - t0
     if result.n_failed:
         bad = result.table[result.table["status"] != "ok"]
@@ -60,13 +71,14 @@ def _timed_run(sweep, outdir, client=None, serial=False):
 
 
 def throughput(quick: bool = False) -> pd.DataFrame:
-    """Tasks per second of the sweep engine serially and on 1 and 2 local workers.
+    """Tasks per second of the sweep engine serially and on 1, 2 and 3 local workers.
 
     Returns
     -------
     DataFrame
-        One row per mode: mode, workers, n_tasks, wall_s, tasks_per_s, ratio_to_serial,
-        cluster_start_s, warmup_s, task_cpu_s, task_wall_s, node_steps_per_task, load_avg_1min.
+        One row per mode: mode, workers, batch_size, n_tasks, wall_s, tasks_per_s, ratio_to_serial,
+        efficiency, cluster_start_s, warmup_s, task_cpu_s, task_wall_s, node_steps_per_task,
+        load_avg_1min.
     """
     from modelfit.sweeps.batch import open_client
 
@@ -75,7 +87,10 @@ def throughput(quick: bool = False) -> pd.DataFrame:
     node_steps = n_steps * timed.structure["width"] * timed.structure["length"]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for mode, workers in (("serial", 0), ("local-1", 1), ("local-2", 2)):
+        modes = [("serial", 0, None), ("local-1", 1, None), ("local-2", 2, None)]
+        if not quick:  # where the curve flattens on 2 cores, and what batching buys
+            modes += [("local-3", 3, None), ("local-2 unbatched", 2, 1)]
+        for mode, workers, batch in modes:
             client, start = None, 0.0
             if workers:
                 t0 = time.perf_counter()
@@ -86,14 +101,16 @@ def throughput(quick: bool = False) -> pd.DataFrame:
                 t0 = time.perf_counter()
                 _timed_run(warm, Path(tmp) / f"warm-{mode}", client=client, serial=not workers)
                 warmup = time.perf_counter() - t0
-                wall, result = _timed_run(timed, Path(tmp) / mode, client=client, serial=not workers)
+                wall, result = _timed_run(timed, Path(tmp) / mode, client=client, serial=not workers, batch_size=batch)
             finally:
                 if client is not None:
                     cluster = client.cluster
                     client.close()
                     cluster.close()
             table = result.table
-            rows.append({"mode": mode, "workers": workers or 1, "n_tasks": result.n_tasks, "wall_s": wall,
+            rows.append({"mode": mode, "workers": workers or 1,
+                         "batch_size": 0 if not workers else batch or max(1, result.n_tasks // (4 * workers)),
+                         "n_tasks": result.n_tasks, "wall_s": wall,
                          "tasks_per_s": result.n_tasks / wall, "cluster_start_s": start, "warmup_s": warmup,
                          "task_cpu_s": float(np.mean(table["cpu_s"])), "task_wall_s": float(np.mean(table["wall_s"])),
                          "node_steps_per_task": node_steps, "load_avg_1min": os.getloadavg()[0]})
@@ -102,45 +119,24 @@ def throughput(quick: bool = False) -> pd.DataFrame:
                   flush=True)
     out = pd.DataFrame(rows)
     out["ratio_to_serial"] = out["tasks_per_s"] / out.loc[out["mode"] == "serial", "tasks_per_s"].iloc[0]
+    out["efficiency"] = out["ratio_to_serial"] / out["workers"]
     return out
 
 
-def _plot(table, path, quick):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from hexbug_tracking.io.files import atomic_write
-
-    fig, ax = plt.subplots(figsize=(6, 3.8))
-    x = np.arange(len(table))
-    ax.bar(x, table["tasks_per_s"], color=["grey", "C0", "C1"][:len(table)])
-    for xi, (_, r) in zip(x, table.iterrows()):
-        ax.text(xi, r["tasks_per_s"], f"x{r['ratio_to_serial']:.2f}", ha="center", va="bottom", fontsize=9)
-    ax.set_xticks(x, [f"{m}\n({n} tasks)" for m, n in zip(table["mode"], table["n_tasks"])])
-    ax.set_ylabel("tasks per second")
-    ax.set_title("Sweep engine throughput (smoke sweep, ratio to serial)" + (" [quick]" if quick else ""), fontsize=9)
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
-    plt.close(fig)
-
-
 def main(quick: bool = False, outdir=None) -> pd.DataFrame:
-    """Measure the throughput; write ``sweep_speed.csv`` and ``sweep_speed.png`` in ``outdir``."""
+    """Measure the throughput; write ``sweep_speed.csv`` in ``outdir``."""
     from hexbug_tracking.io.files import atomic_write
 
     outdir = Path(outdir) if outdir is not None else HERE / "results"
     outdir.mkdir(parents=True, exist_ok=True)
     table = throughput(quick)
     atomic_write(outdir / "sweep_speed.csv", lambda tmp: table.to_csv(tmp, index=False, float_format="%.5g"))
-    _plot(table, outdir / "sweep_speed.png", quick)
     return table
 
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="6 short tasks instead of 18 longer ones")
+    parser.add_argument("--quick", action="store_true", help="6 short tasks instead of 24 longer ones")
     parser.add_argument("--outdir", default=None, help="output folder (default benchmarks/results)")
     a = parser.parse_args()
     main(quick=a.quick, outdir=a.outdir)

@@ -267,6 +267,24 @@ def test_failing_task_on_the_cluster_is_reported(client, tmp_path, capsys):
     assert list(result.table.loc[result.table["status"] == "ok", "pi_echo"]) == [1.0, 3.0, 4.0]
 
 
+def test_batches_of_tasks_give_the_same_results_and_keep_failures_apart(client, tmp_path):
+    """Several tasks per submission (sizes 3, 3, 2 here): same rows as one task per submission; a task
+    failing inside a batch is reported alone, its batch-mates finish."""
+    from modelfit.sweeps.batch import _batches
+
+    sweep = _toy(pis=(1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0))
+    tasks = sw.expand_tasks(sweep)
+    assert [len(b) for b in _batches(tasks, 3, 2)] == [3, 3, 2]
+    assert [len(b) for b in _batches(tasks * 3, None, 2)] == [3] * 8  # default: about four batches per worker
+    batched = sw.run_sweep(sweep, tmp_path / "batched", client=client, batch_size=3)
+    single = sw.run_sweep(sweep, tmp_path / "single", client=client, batch_size=1)
+    pd.testing.assert_frame_equal(_observables(batched.table), _observables(single.table), check_exact=True)
+    failing = sw.run_sweep(_toy(model="test_always_failing"), tmp_path / "failing", client=client, batch_size=2)
+    assert failing.n_failed == 1 and list(failing.table["status"]) == ["ok", "failed", "ok", "ok"]
+    with pytest.raises(ParameterError, match="batch_size must be >= 1"):
+        sw.run_sweep(sweep, tmp_path / "bad", client=client, batch_size=0)
+
+
 def test_cli_reports_failures_with_exit_status_1(tmp_path, capsys):
     path = tmp_path / "fail.toml"
     path.write_text('[sweep]\nmodel = "test_always_failing"\nseed = 1\n[grid]\nPi = [1.0, 2.0]\nD = 0.5\n'

@@ -479,12 +479,21 @@ def _fit_generic(d: Path, figdir: Path, stamp: str, quick: bool):
 
 # --------------------------------------------------------------------------- sweeps
 def _sweep_axes(ax, table):
-    x = np.arange(len(table))
-    ax.bar(x, table.tasks_per_s, color=["0.5", "C0", "C1"][:len(table)])
-    for xi, (_, r) in zip(x, table.iterrows()):
-        ax.text(xi, r.tasks_per_s, f"x{r.ratio_to_serial:.2f}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, list(table["mode"]))
-    ax.set_ylabel("tasks per second (ratio to serial)")
+    """Speed-up over serial against workers: the batched cluster runs joined, ideal dotted, unbatched apart."""
+    mode = table["mode"].astype(str)
+    cluster = table[mode.str.startswith("local") & ~mode.str.contains("unbatched")]
+    top = max(2, int(table["workers"].max()))
+    ax.plot([0, top], [0, top], ":", color="0.5", lw=1, label="ideal (x workers)")
+    ax.plot(cluster.workers, cluster.ratio_to_serial, "o-", color="C0", label="local cluster")
+    for _, r in cluster.iterrows():
+        ax.annotate(f"x{r.ratio_to_serial:.2f}", (r.workers, r.ratio_to_serial), textcoords="offset points",
+                    xytext=(5, -11), fontsize=8)
+    loose = table[mode.str.contains("unbatched")]
+    if len(loose):
+        ax.plot(loose.workers, loose.ratio_to_serial, "s", color="C3", label="one task per submission")
+    ax.axhline(1.0, color="0.3", lw=0.8, label="serial (one core)")
+    ax.set(xlim=(0, top + 0.3), ylim=(0, top + 0.3), xlabel="local workers", ylabel="tasks per second / serial")
+    ax.legend(fontsize=7)
 
 
 def _sweep_section(d: Path, figdir: Path, stamp: str, quick: bool):
@@ -492,7 +501,7 @@ def _sweep_section(d: Path, figdir: Path, stamp: str, quick: bool):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     _sweep_axes(ax, table)
-    ax.set_title(f"Sweeps: smoke sweep, {int(table.n_tasks.iloc[0])} tasks of "
+    ax.set_title(f"Sweeps: scaling of the smoke sweep, {int(table.n_tasks.iloc[0])} tasks of "
                  f"{table.task_cpu_s.mean():.2f} s CPU" + (" [quick]" if quick else ""), fontsize=9)
     figs = [_save(fig, figdir / "sweep_speed.png", stamp)]
     head = {f"sweeps {m}: tasks per second": float(v) for m, v in zip(table["mode"], table.tasks_per_s)}
@@ -500,9 +509,11 @@ def _sweep_section(d: Path, figdir: Path, stamp: str, quick: bool):
         if m != "serial":
             head[f"sweeps {m}: ratio to serial"] = float(v)
     text = ["`sweeps/smoke.toml` (W = 2, L = 12 ladder) run by `modelfit.sweeps.sweep.run_sweep` serially in one "
-            "process (the baseline), then on a local Dask cluster of 1 and of 2 worker processes (see "
-            "`bench_sweep.py`); cluster start-up and a warm-up sweep are timed apart. On a shared machine the "
-            "second worker only helps as much as a core is free (see the load average).",
+            "process (the baseline, one core: single-threaded BLAS like the workers), then on a local Dask "
+            "cluster of 1, 2 and 3 worker processes with tasks sent in batches (about four per worker), and on 2 "
+            "workers with one task per submission (see `bench_sweep.py`); cluster start-up and a warm-up sweep are "
+            "timed apart. The figure is the scaling curve. On a shared machine a worker only helps as much as a "
+            "core is free (see the load average).",
             "", f"![sweeps](report/{figs[0]})", "", markdown_table(table)]
     return "\n".join(text), head, figs
 
@@ -578,7 +589,7 @@ def _summary_figure(outdir: Path, sec_data: dict, stamp: str, quick: bool) -> st
             ax.set_title("Tracker: knobs vs the decode-only and trackpy pipelines")
         elif name == "sweep":
             _sweep_axes(ax, pd.read_csv(d / "sweep_speed.csv"))
-            ax.set_title("Sweeps: serial, 1 and 2 local workers")
+            ax.set_title("Sweeps: speed-up over serial against local workers")
         else:
             _render_axes(ax, pd.read_csv(d / "render_cost.csv"))
             ax.set_title("Scenes: cost of each imaging effect")

@@ -96,6 +96,18 @@ def _execute(task: Task, retries: int) -> dict:
             "host": os.uname().nodename, "pid": os.getpid()}
 
 
+def _execute_batch(tasks: list, retries: int) -> list:
+    """Run a batch of tasks one after the other on one worker: one submission, one reply."""
+    return [_execute(task, retries) for task in tasks]
+
+
+def _batches(todo: list, size: int | None, n_workers: int) -> list:
+    """``todo`` in batches of ``size`` tasks (default: about four batches per worker, at least one task)."""
+    if size is None:
+        size = max(1, len(todo) // (4 * max(1, n_workers)))
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
+
+
 def _task_row(task: Task, result: dict) -> pd.DataFrame:
     row = {"task_id": task.task_id, "index": task.index, **task.params, "seed": task.seed,
            "status": result["status"], "error": result["error"], "attempts": result["attempts"]}
@@ -147,7 +159,7 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
     """A Dask client: to ``scheduler`` (``tcp://host:8786``) or a new local cluster.
 
     The local cluster has ``workers`` processes (default: this machine's cores) of one thread each,
-    no dashboard, quiet logs. The caller closes the client (and its cluster) when done.
+    no dashboard, no profiler, quiet logs. The caller closes the client (and its cluster) when done.
     """
     import dask
     from distributed import Client, LocalCluster
@@ -159,7 +171,8 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
             raise ParameterError(f"cannot reach the Dask scheduler at {scheduler} ({exc}); check the address "
                                  "and that the scheduler is running") from None
     n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.worker.daemon": False}):
+    # no statistical profiler in the workers: its thread samples every 10 ms and costs the tasks CPU
+    with dask.config.set({"distributed.worker.daemon": False, "distributed.worker.profile.enabled": False}):
         # no dashboard, and its HTTP server on a free port: other clusters may hold 8787
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.CRITICAL,  # no heartbeat noise when the cluster closes
@@ -168,7 +181,8 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
 
 
 def run_tasks(tasks: list[Task], outdir: str | os.PathLike, *, client=None, serial: bool = False,
-              retries: int = 1, progress: bool | None = None, desc: str = "tasks") -> SweepResult:
+              retries: int = 1, progress: bool | None = None, desc: str = "tasks",
+              batch_size: int | None = None) -> SweepResult:
     """Run tasks, writing each one to ``OUTDIR/tasks/`` as it finishes, skipping finished ones.
 
     Parameters
@@ -183,12 +197,18 @@ def run_tasks(tasks: list[Task], outdir: str | os.PathLike, *, client=None, seri
         Retries of a failing task before it is reported as failed.
     progress : bool, optional
         Show a progress bar over tasks (default: when stderr is a terminal).
+    batch_size : int, optional
+        Tasks per submission to the cluster, run one after the other on one worker (default: about
+        four batches per worker, so that scheduling and serialization stay a small part of short
+        tasks while the last batches still balance the workers). Results are the same for any size.
 
     Returns
     -------
     SweepResult
         Also written: ``OUTDIR/results.parquet`` and one ``OUTDIR/<curve>.parquet`` per curve family.
     """
+    if batch_size is not None and int(batch_size) < 1:
+        raise ParameterError(f"batch_size must be >= 1 task, got {batch_size}")
     outdir = Path(outdir)
     tasks_dir = outdir / "tasks"
     tasks_dir.mkdir(parents=True, exist_ok=True)
@@ -202,35 +222,38 @@ def run_tasks(tasks: list[Task], outdir: str | os.PathLike, *, client=None, seri
                 _write_result(tasks_dir, task, _execute(task, retries))
                 bar.update(1)
         else:
-            _run_distributed(client, todo, tasks_dir, retries, bar)
+            _run_distributed(client, todo, tasks_dir, retries, bar, batch_size)
     finally:
         bar.close()
     return _merge(tasks, outdir, n_skipped=n_skipped, n_run=len(todo))
 
 
-def _run_distributed(client, todo, tasks_dir, retries, bar) -> None:
+def _run_distributed(client, todo, tasks_dir, retries, bar, batch_size) -> None:
     from distributed import as_completed
 
     if client is None:
         raise ParameterError("run_tasks needs a Dask client unless serial=True")
+    n_workers = len(client.scheduler_info().get("workers", {}))
     by_key = {}
     futures = []
-    for task in todo:
-        future = client.submit(_execute, task, retries, key=f"hexbug-task-{task.task_id}", pure=False)
-        by_key[future.key] = task
+    for batch in _batches(todo, batch_size, n_workers):
+        key = f"hexbug-batch-{batch[0].task_id}-{len(batch)}"
+        future = client.submit(_execute_batch, batch, retries, key=key, pure=False)
+        by_key[future.key] = batch
         futures.append(future)
     try:
         for future in as_completed(futures):
-            task = by_key[future.key]
+            batch = by_key[future.key]
             if future.status == "finished":
-                result = future.result()
-            else:  # the worker died or the task could not be run: report it, do not drop it
+                results = future.result()
+            else:  # the worker died or the batch could not be run: report its tasks, do not drop them
                 exc = future.exception()
-                result = {"task_id": task.task_id, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                          "attempts": retries + 1, "observables": {}, "curves": {}, "wall_s": np.nan,
-                          "cpu_s": np.nan, "host": ""}
-            _write_result(tasks_dir, task, result)
-            bar.update(1)
+                results = [{"task_id": task.task_id, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                            "attempts": retries + 1, "observables": {}, "curves": {}, "wall_s": np.nan,
+                            "cpu_s": np.nan, "host": ""} for task in batch]
+            for task, result in zip(batch, results):
+                _write_result(tasks_dir, task, result)
+            bar.update(len(batch))
             future.release()
     finally:
         client.cancel([f for f in futures if not f.done()])

@@ -389,7 +389,7 @@ def expand_tasks(sweep: Sweep) -> list[Task]:
 
 def run_sweep(sweep: Sweep | str | os.PathLike, outdir: str | os.PathLike, *, client=None,
               scheduler: str | None = None, workers: int | None = None, serial: bool = False,
-              progress: bool | None = None) -> SweepResult:
+              progress: bool | None = None, batch_size: int | None = None) -> SweepResult:
     """Run a sweep (a :class:`Sweep` or the path of a sweep file) into ``outdir``.
 
     Parameters
@@ -407,6 +407,9 @@ def run_sweep(sweep: Sweep | str | os.PathLike, outdir: str | os.PathLike, *, cl
         Run in this process.
     progress : bool, optional
         Progress bar over tasks.
+    batch_size : int, optional
+        Tasks per submission to the cluster (default: about four batches per worker; see
+        :func:`modelfit.sweeps.batch.run_tasks`).
 
     Returns
     -------
@@ -433,4 +436,4 @@ def run_sweep(sweep: Sweep | str | os.PathLike, outdir: str | os.PathLike, *, cl
     pending = [t for t in tasks if not (outdir / "tasks" / f"{t.task_id}.parquet").exists()]
     with client_for(client=client, scheduler=scheduler, workers=workers, serial=serial, needed=bool(pending)) as c:
         return run_tasks(tasks, outdir, client=c, serial=serial or c is None, retries=sweep.retries,
-                         progress=progress, desc=sweep.name)
+                         progress=progress, desc=sweep.name, batch_size=batch_size)
