@@ -31,12 +31,15 @@ from .detect.measure import measure_rings
 from .detect.rings import N_ANGLES, RingModel, to_gray
 from .errors import LatticeError
 
-__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH"]
+__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH",
+           "RADIUS_UPDATE"]
 
 #: A lost ring is searched for within this fraction of the lattice spacing of its last position.
 REACQUIRE_FRACTION = 0.45
 #: A ring missed where predicted is first looked for again with rays reaching this many margins.
 FAST_REACH = 2.5
+#: Weight of a new measurement in each ring's running radii.
+RADIUS_UPDATE = 0.1
 
 
 class LatticeFit:
@@ -204,18 +207,24 @@ class SiteTracker:
     model : RingModel
     spacing : float
         Lattice spacing (pixels).
+    radii : (N, 2) float array, pixels, optional
+        Each ring's own (r_in, r_out) on the starting frame (default the model's); afterwards each is
+        followed as a running mean (weight :data:`RADIUS_UPDATE`) of its fully seen measurements.
     n_angles, iterations : int
         Passed to :func:`~hexbug_tracking.detect.measure.measure_rings`.
     engine : {"auto", "numpy", "numba"}
     """
 
-    def __init__(self, positions, theta, model: RingModel, spacing: float, *, n_angles: int = N_ANGLES,
+    def __init__(self, positions, theta, model: RingModel, spacing: float, *, radii=None, n_angles: int = N_ANGLES,
                  iterations: int = 2, engine: str = "auto"):
         self.last = np.array(positions, float).reshape(-1, 2)
         self.prev = self.last.copy()
         self.theta = np.array(theta, float).reshape(-1)
         self.found = np.isfinite(self.last).all(axis=1)
         self.had_velocity = np.zeros(len(self.last), bool)
+        self.radii = (np.tile([model.r_in, model.r_out], (len(self.last), 1)) if radii is None
+                      else np.array(radii, float).reshape(-1, 2))
+        self.radii = np.where(np.isfinite(self.radii), self.radii, [model.r_in, model.r_out])
         self.model = model
         self.spacing = float(spacing)
         self.n_angles = int(n_angles)
@@ -226,7 +235,7 @@ class SiteTracker:
     # -- state that a resumed run restores
     def state(self) -> dict:
         return {"last": self.last.tolist(), "prev": self.prev.tolist(), "theta": self.theta.tolist(),
-                "found": self.found.tolist(), "had_velocity": self.had_velocity.tolist()}
+                "found": self.found.tolist(), "had_velocity": self.had_velocity.tolist(), "radii": self.radii.tolist()}
 
     def restore(self, state: dict) -> None:
         self.last = np.array(state["last"], float)
@@ -234,6 +243,7 @@ class SiteTracker:
         self.theta = np.array(state["theta"], float)
         self.found = np.array(state["found"], bool)
         self.had_velocity = np.array(state["had_velocity"], bool)
+        self.radii = np.array(state.get("radii", self.radii), float)
 
     def predict(self) -> np.ndarray:
         v = np.where(self.had_velocity[:, None], self.last - self.prev, 0.0)
@@ -248,18 +258,19 @@ class SiteTracker:
         ``gray`` may be None: grey levels are then read from the uint8 BGR ``frame`` where needed.
         """
         guess = np.where(self.found[:, None], self.predict(), np.nan)
-        res = measure_rings(frame, gray, guess, self.model, n_angles=self.n_angles, iterations=self.iterations,
-                            engine=self.engine)
+        res = measure_rings(frame, gray, guess, self.model, radii=self.radii, n_angles=self.n_angles,
+                            iterations=self.iterations, engine=self.engine)
         ok = res["ok"].copy()
         retry = np.flatnonzero(~ok & self.found)
         if len(retry):
             # moved further than the rays reach (fast motion): once more with a longer reach
             wide = replace(self.model, search_px=FAST_REACH * self.model.margin)
-            again = measure_rings(frame, gray, guess[retry], wide, n_angles=self.n_angles,
+            again = measure_rings(frame, gray, guess[retry], wide, radii=self.radii[retry], n_angles=self.n_angles,
                                   iterations=self.iterations + 1, polarity=False, engine=self.engine)
             centres = np.column_stack([again["x"], again["y"]])
             fine = measure_rings(frame, gray, np.where(again["ok"][:, None], centres, np.nan), self.model,
-                                 n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
+                                 radii=self.radii[retry], n_angles=self.n_angles, iterations=self.iterations,
+                                 engine=self.engine)
             for k in res:
                 res[k][retry] = np.where(fine["ok"], fine[k], res[k][retry])
             ok = res["ok"].copy()
@@ -282,6 +293,8 @@ class SiteTracker:
         self.last = np.where(ok[:, None], pos, self.last)
         self.theta = np.where(np.isfinite(theta), theta, self.theta)
         self.found = ok
+        measured = np.column_stack([res["r_in"], res["r_out"]])
+        self.radii = np.where(ok[:, None], self.radii + RADIUS_UPDATE * (measured - self.radii), self.radii)
         return {"x": np.where(ok, x, np.nan), "y": np.where(ok, y, np.nan), "theta": theta, "found": ok,
                 "rms": res["rms"], "n_points": res["n_points"]}
 
@@ -315,10 +328,11 @@ class SiteTracker:
             if math.hypot(gxy[0, 0] - cx, gxy[0, 1] - cy) > reach:
                 continue
             coarse = measure_rings(frame, gray, gxy, replace(m, search_px=max(m.margin, 0.3 * m.r_in)),
-                                   n_angles=self.n_angles, iterations=2, polarity=False, engine=self.engine)
+                                   radii=self.radii[i:i + 1], n_angles=self.n_angles, iterations=2, polarity=False,
+                                   engine=self.engine)
             if not coarse["ok"][0]:
                 continue
-            res = measure_rings(frame, gray, np.array([[coarse["x"][0], coarse["y"][0]]]), m,
+            res = measure_rings(frame, gray, np.array([[coarse["x"][0], coarse["y"][0]]]), m, radii=self.radii[i:i + 1],
                                 n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
             if not res["ok"][0]:
                 continue

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .detect.first_frame import find_rings, parse_color
+from .detect.appearance import parse_color
+from .detect.first_frame import find_rings
 from .detect.measure import measure_rings
 from .detect.rings import N_ANGLES, RingModel, is_black, to_gray
 from .engine import resolve_engine
@@ -353,10 +354,12 @@ def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, marker
     centres = found[["x", "y"]].to_numpy(float)
     fit = assign_lattice(centres, width, length, source=str(src.path))
     pos = centres[fit.order]
-    res = measure_rings(frame, None, pos, model, n_angles=n_angles, iterations=iterations, engine=engine)
+    radii = found[["r_in", "r_out"]].to_numpy(float)[fit.order]
+    res = measure_rings(frame, None, pos, model, radii=radii, n_angles=n_angles, iterations=iterations, engine=engine)
     theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
                                np.full(len(pos), np.nan), model.marker_area)
-    tracker = SiteTracker(pos, theta, model, fit.spacing, n_angles=n_angles, iterations=iterations, engine=engine)
+    tracker = SiteTracker(pos, theta, model, fit.spacing, radii=radii, n_angles=n_angles, iterations=iterations,
+                          engine=engine)
     info = {"first_frame_positions": pos.tolist(), "spacing_px": fit.spacing,
             "lattice_angle_deg": float(np.degrees(fit.angle))}
     return tracker, model, info

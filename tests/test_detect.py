@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from _scenes import ladder_video
 
-from hexbug_tracking.detect.first_frame import find_rings, parse_color
+from hexbug_tracking.detect.appearance import parse_color
+from hexbug_tracking.detect.first_frame import find_rings
 from hexbug_tracking.detect.measure import measure_rings
 from hexbug_tracking.detect.rings import to_gray
 from hexbug_tracking.errors import LatticeError, ParameterError, VideoError
@@ -287,3 +288,23 @@ def test_coarse_centres_known_ring_and_candidates_off_the_frame():
     c = _coarse_centres(gray, np.array([[52.0, 48.5], [-15.0, 50.0], [50.0, 120.0]]), 20.0)
     assert np.hypot(*(c[0] - 50)) < 0.5
     np.testing.assert_array_equal(c[1:], [[-15.0, 50.0], [50.0, 120.0]])
+
+
+@pytest.mark.parametrize("engine", ["numba", "numpy"])
+def test_rings_of_different_sizes_need_their_own_radii(engine):
+    """Two ladders side by side, rings 15 % apart in size (as across a tilted camera's frame): with
+    each ring's own radii every ring is measured to the clean target; with the model's one size the
+    larger rings fail its radius check."""
+    kw = dict(width=1, length=2, resolution=(320, 200), n_frames=1, seed=5)
+    small, pos_s, _, _ = ladder_video(px_per_cm=8.0, **kw)
+    large, pos_l, _, _ = ladder_video(px_per_cm=9.2, **kw)
+    frame = np.concatenate([small[0], large[0]], axis=1)
+    truth = np.vstack([pos_s[0], pos_l[0] + [320.0, 0.0]])
+    model = find_rings(small[0], n_expected=2).attrs["model"]
+    radii = np.array([[2.5, 2.8]]) * np.array([[8.0], [8.0], [9.2], [9.2]])  # cm x px/cm
+    res = measure_rings(frame, None, truth + 0.7, model, radii=radii, engine=engine)
+    assert res["ok"].all()
+    assert np.hypot(res["x"] - truth[:, 0], res["y"] - truth[:, 1]).max() < 0.02
+    assert res["r_out"][2:] == pytest.approx(2.8 * 9.2, abs=0.1)
+    one_size = measure_rings(frame, None, truth + 0.7, model, engine=engine)
+    assert one_size["ok"].tolist() == [True, True, False, False]

@@ -474,6 +474,12 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
 
 
 @nb.njit(cache=True, nogil=True)
+def _margin(r_in, r_out, search_px):
+    """:attr:`~hexbug_tracking.detect.rings.RingModel.margin` of a ring with these radii."""
+    return max(5.0, 1.25 * (r_out - r_in), search_px)
+
+
+@nb.njit(cache=True, nogil=True)
 def _touch(g, cx, cy, reach):
     """Read one byte per cache line of the box a ring's rays will cross: independent loads the CPU
     overlaps, so that the ring's pixels arrive from memory together rather than row after row."""
@@ -491,7 +497,7 @@ def _touch(g, cx, cy, reach):
 
 
 @nb.njit(cache=True, nogil=True)
-def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, floor, margin, n_ang, iterations,
+def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, search_px, n_ang, iterations,
                  polarity, marker, tol, has_marker):
     n = centres.shape[0]
     out = np.full((n, _N_OUT), np.nan)
@@ -499,20 +505,26 @@ def _measure_all(bgr, has_colour, g, centres, r_in0, r_out0, sign, contrast0, fl
     py = np.empty(2 * n_ang)
     pe = np.empty(2 * n_ang, np.int64)
     keep = np.empty(2 * n_ang, np.bool_)
-    side = int(2 * (r_out0 + margin)) + 4
+    side = 4
+    for i in range(n):
+        side = max(side, int(2 * (radii[i, 1] + _margin(radii[i, 0], radii[i, 1], search_px))) + 4)
     patch = np.empty((side, side))
     ca, sa = _ray_directions(n_ang)
-    wall = r_out0 - r_in0
-    reach = r_out0 + margin + 2.0
-    sink = _touch(g, centres[0, 0], centres[0, 1], reach) if n > 0 else 0.0
+    sink = 0.0
+    if n > 0:
+        sink = _touch(g, centres[0, 0], centres[0, 1], radii[0, 1] + _margin(radii[0, 0], radii[0, 1], search_px) + 2.0)
     for i in range(n):
         out[i, 0] = 0.0
         out[i, 6] = 0.0
         out[i, 13] = 0.0
         cx, cy = centres[i, 0], centres[i, 1]
+        r_in0, r_out0 = radii[i, 0], radii[i, 1]
+        wall = r_out0 - r_in0
+        margin = _margin(r_in0, r_out0, search_px)
         if i + 1 < n:  # the next ring's pixels come from memory while this one is measured
+            reach = radii[i + 1, 1] + _margin(radii[i + 1, 0], radii[i + 1, 1], search_px) + 2.0
             sink += _touch(g, centres[i + 1, 0], centres[i + 1, 1], reach)
-        if not (math.isfinite(cx) and math.isfinite(cy)):
+        if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r_in0) and math.isfinite(r_out0)):
             continue
         failed = False
         count = 0
@@ -586,7 +598,7 @@ _KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", 
          "marker_weight", "elong")
 
 
-def measure_rings_numba(frame, gray, centres, model, n_angles, iterations, polarity):
+def measure_rings_numba(frame, gray, centres, radii, model, n_angles, iterations, polarity):
     """Same contract as :func:`hexbug_tracking.detect.rings.measure_rings_numpy`.
 
     ``gray`` may be None for a uint8 BGR ``frame``: the kernel then reads grey levels straight from
@@ -605,10 +617,10 @@ def measure_rings_numba(frame, gray, centres, model, n_angles, iterations, polar
         img = gray.reshape(gray.shape[0], gray.shape[1], 1)
     has_marker = model.marker is not None
     marker = np.asarray(model.marker if has_marker else (0.0, 0.0, 0.0), np.float64)
-    out, _ = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64), float(model.r_in),
-                       float(model.r_out), float(model.sign), float(model.contrast), float(model.floor),
-                       float(model.margin), int(n_angles), int(iterations), bool(polarity), marker,
-                       float(model.marker_tolerance), has_marker)
+    out, _ = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64),
+                          np.ascontiguousarray(radii, np.float64), float(model.sign), float(model.contrast),
+                          float(model.floor), float(model.search_px), int(n_angles), int(iterations), bool(polarity),
+                          marker, float(model.marker_tolerance), has_marker)
     res = {k: out[:, j].copy() for j, k in enumerate(_KEYS)}
     res["ok"] = res["ok"] > 0
     res["n_points"] = res["n_points"].astype(int)

@@ -18,8 +18,8 @@ from .rings import N_ANGLES, RingModel, measure_rings_numpy, to_gray
 __all__ = ["measure_rings"]
 
 
-def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_ANGLES, iterations: int = 2,
-                  polarity: bool = True, engine: str = "auto") -> dict:
+def measure_rings(frame, gray, centres, model: RingModel, *, radii=None, n_angles: int = N_ANGLES,
+                  iterations: int = 2, polarity: bool = True, engine: str = "auto") -> dict:
     """Refine the centre of each ring near ``centres`` and measure its Hexbug's body axis.
 
     Parameters
@@ -33,6 +33,10 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
         Starting guesses (e.g. last frame's centres); NaN rows are skipped. They must lie within
         ``model.margin`` of the true centres.
     model : RingModel
+    radii : (N, 2) float array, pixels, optional
+        Each ring's own (r_in, r_out) (e.g. rings of different apparent size under a tilted camera);
+        default the model's for all. A ring is accepted when its fitted radii are within
+        ``max(1, 0.08 r_out)`` of its own; NaN rows are skipped.
     n_angles : int
         Rays per ring.
     iterations : int
@@ -56,19 +60,21 @@ def measure_rings(frame, gray, centres, model: RingModel, *, n_angles: int = N_A
         raise ParameterError(f"need n_angles >= 16 and iterations >= 1, got {n_angles}, {iterations}")
     engine = resolve_engine(engine)
     centres = np.asarray(centres, float).reshape(-1, 2)
+    if radii is None:
+        radii = np.tile([model.r_in, model.r_out], (len(centres), 1))
+    radii = np.asarray(radii, float).reshape(-1, 2)
+    if len(radii) != len(centres):
+        raise ParameterError(f"radii has {len(radii)} rows for {len(centres)} centres")
     if gray is None and engine == "numba" and _is_bgr8(frame):
         # reads grey levels from the colour pixels it samples
-        return measure_rings_numba(np.ascontiguousarray(frame), None, centres, model, n_angles, iterations, polarity)
+        return measure_rings_numba(np.ascontiguousarray(frame), None, centres, radii, model, n_angles, iterations,
+                                   polarity)
     if gray is None:
         gray = to_gray(frame)
     gray = np.ascontiguousarray(gray) if np.asarray(gray).dtype == np.uint8 else np.ascontiguousarray(gray, np.float32)
     if engine == "numba":
-        return measure_rings_numba(frame, gray, centres, model, n_angles, iterations, polarity)
-    return measure_rings_numpy(frame, gray, centres, model, n_angles, iterations, polarity)
-
-
-def _is_bgr8(frame) -> bool:
-    return isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
+        return measure_rings_numba(frame, gray, centres, radii, model, n_angles, iterations, polarity)
+    return measure_rings_numpy(frame, gray, centres, radii, model, n_angles, iterations, polarity)
 
 
 def _is_bgr8(frame) -> bool:

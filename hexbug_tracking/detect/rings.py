@@ -26,7 +26,7 @@ share the constants defined here.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -313,8 +313,9 @@ def _polarity_one(frame, gray, cx, cy, model, interior):
     return result
 
 
-def measure_rings_numpy(frame, gray, centres, model, n_angles, iterations, polarity):
-    """The plain numpy reference of :func:`hexbug_tracking.detect.measure.measure_rings` (same contract)."""
+def measure_rings_numpy(frame, gray, centres, radii, model, n_angles, iterations, polarity):
+    """The plain numpy reference of :func:`hexbug_tracking.detect.measure.measure_rings` (same contract;
+    ``radii`` is the (N, 2) array of each ring's (r_in, r_out))."""
     n = len(centres)
     keys = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
             "marker_weight", "elong")
@@ -323,13 +324,14 @@ def measure_rings_numpy(frame, gray, centres, model, n_angles, iterations, polar
     out["n_points"] = np.zeros(n, int)
     out["marker_weight"] = np.zeros(n)
     for i, (cx, cy) in enumerate(centres):
-        if not (np.isfinite(cx) and np.isfinite(cy)):
+        if not (np.isfinite(cx) and np.isfinite(cy) and np.all(np.isfinite(radii[i]))):
             continue
-        r = _refine_one(gray, float(cx), float(cy), model, n_angles, iterations)
+        ring = replace(model, r_in=float(radii[i, 0]), r_out=float(radii[i, 1]))
+        r = _refine_one(gray, float(cx), float(cy), ring, n_angles, iterations)
         for k in ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms"):
             out[k][i] = r[k]
         if r["ok"] and polarity:
-            p = _polarity_one(frame, gray, r["x"], r["y"], model, r["interior"])
+            p = _polarity_one(frame, gray, r["x"], r["y"], ring, r["interior"])
             for k, v in p.items():
                 out[k][i] = v
     return out
