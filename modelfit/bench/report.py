@@ -552,8 +552,26 @@ def _modes_section(d: Path, figdir: Path, stamp: str, quick: bool):
     return "\n".join(text), head, figs
 
 
+# --------------------------------------------------------------------------- memory
+def _memory_section(d: Path, figdir: Path, stamp: str, quick: bool):
+    table = pd.read_csv(d / "memory.csv")
+    head = {}
+    for r in table.itertuples():
+        if r.command != "baseline":
+            head[f"memory: hexbug {r.command}, {r.input}: peak resident MB (limit {r.limit_MB:.0f})"] = float(
+                r.peak_rss_MB)
+        else:
+            head["memory: a hexbug process with its libraries loaded, no work: peak resident MB"] = float(r.peak_rss_MB)
+    text = ["Peak resident memory (`VmHWM`) of each command in its own process, run as `hexbug` runs it (see "
+            "`bench_memory.py`): `hexbug track` on a 1920x1080 H.264 video of a W = 2 x L = 12 ladder, `hexbug fit` "
+            "on a simulated recording at the default budget. The ceilings of issue 17: 1 GB and 2 GB. The "
+            "baseline row is a process that only loads the libraries (numpy, OpenCV, numba, ...).", "",
+            markdown_table(table)]
+    return "\n".join(text), head, []
+
+
 SECTIONS = {"simulate": _sim_section, "track": _track_section, "scenes": _scene_section, "fit": _fit_section,
-            "sweep": _sweep_section, "modes": _modes_section}
+            "sweep": _sweep_section, "modes": _modes_section, "memory": _memory_section}
 
 
 def _summary_figure(outdir: Path, sec_data: dict, stamp: str, quick: bool) -> str | None:
