@@ -9,7 +9,7 @@ clean frame a ring offers ~160 edge points (96 rays, two edges, minus those a sp
 
 import numpy as np
 import pytest
-from _scenes import ladder_video
+from _scenes import blur_difference, ladder_video
 
 from hexbug_tracking.detect.appearance import parse_color
 from hexbug_tracking.detect.first_frame import find_rings
@@ -143,6 +143,8 @@ HARD_CASES = {
 def test_hard_frames(case):
     kw = {**SMALL, "seed": 7, **HARD_CASES[case]}
     frames, pos, theta, vis = ladder_video(n_frames=3, **kw)
+    if case == "motion_blur":
+        assert blur_difference(frames, **kw) > 20  # the frames are blurred (0 without the effect)
     found = find_rings(frames[0], n_expected=8)
     assert len(found) == 8
     model = found.attrs["model"]

@@ -317,12 +317,37 @@ def test_occlusion_and_missing_node_hide_nodes_in_truth_and_image():
         assert np.all(base_video.get_frame(f)[int(round(r4.y - d)), int(round(r4.x + d))] > 100)
 
 
-def test_region_occlusion_hides_nodes_whose_ring_overlaps_it():
+def test_region_occlusion_hides_the_part_of_the_ring_edge_it_covers():
     m = camera_mapping(small())
+    r = scene_video(small())[0].style.ring_outer_px
     x0, y0 = m.reference_px[0]
-    occ = {"type": "occlusion", "region": [x0 - 5, y0 - 5, 10, 10], "n_frames": 100}
-    vis = scene_video(small(occ))[0].visible
-    assert not vis[:, 0].any() and vis[:, 1:].all()
+    whole = {"type": "occlusion", "region": [x0 - r - 1, y0 - r - 1, 2 * r + 2, 2 * r + 2], "n_frames": 100}
+    video = scene_video(small(whole))[0]
+    assert not video.visible[:, 0].any() and video.visible[:, 1:].all()
+    # a region beyond x0 + r / 2 covers 120 degrees of the edge: node 0 stays visible, 2/3 of its edge in view
+    side = {"type": "occlusion", "region": [x0 + r / 2, y0 - 2 * r, 2 * r, 4 * r], "n_frames": 100}
+    video = scene_video(small(side))[0]
+    drift = np.abs(video.positions[:, 0, 0] - x0).max()
+    assert video.visible.all()
+    assert np.abs(video.edge_visible[:, 0] - 2 / 3).max() < 0.01 + 2 * drift / (np.pi * r)
+    assert (video.edge_visible[:, 1:] == 1).all()
+
+
+def test_node_occluder_leaves_the_asked_fraction_of_the_edge_in_view():
+    for f in (0.75, 0.6, 0.4):
+        occ = {"type": "occlusion", "node": 2, "edge_visible": f, "angle_deg": 30.0, "n_frames": 100}
+        video = scene_video(small(occ))[0]
+        assert np.abs(video.edge_visible[:, 2] - f).max() < 0.003
+        assert video.visible[:, 2].all() == (f >= 0.5)
+        truth = video.truth()
+        assert np.allclose(truth.loc[truth.node == 2, "edge_visible"], video.edge_visible[:, 2])
+        # the occluder's grey is drawn on the covered side of the wall, the floor-coloured hole on the other
+        x, y = video.positions[1, 2]
+        r = video.style.ring_inner_px + video.style.ring_wall_px / 2
+        img = video.get_frame(1)
+        c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+        assert np.all(img[int(round(y + r * s)), int(round(x + r * c))] == 90)
+        assert np.all(img[int(round(y - r * s)), int(round(x - r * c))] > 150)
 
 
 def test_motion_blur_averages_positions_inside_the_exposure():

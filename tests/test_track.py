@@ -8,7 +8,7 @@ camera-like H.264 rotated by 5 degrees, hard cases) and assert the issue's numbe
 import numpy as np
 import pandas as pd
 import pytest
-from _scenes import ladder_video, write_folder, write_h264, write_video
+from _scenes import blur_difference, ladder_video, write_folder, write_h264, write_video
 
 from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
 from hexbug_tracking.io.video import ArraySource, TruncatedVideoError
@@ -296,7 +296,10 @@ HARD = {
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(HARD))
 def test_hard_1280x720(case):
-    frames, pos, theta, vis = ladder_video(n_frames=40, seed=21, amplitude_px=6.0, **FULL, **HARD[case])
+    kw = dict(seed=21, amplitude_px=6.0, **FULL, **HARD[case])
+    frames, pos, theta, vis = ladder_video(n_frames=40, **kw)
+    if case == "motion_blur":
+        assert blur_difference(frames, **kw) > 20  # the frames are blurred (0 without the effect)
     table = track_video(frames, width=2, length=12, progress=False)
     s = _scores(table, pos, theta, vis)
     assert s["missed"] == 0 and s["invented"] == 0 and s["swaps"] == 0

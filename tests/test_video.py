@@ -1,9 +1,14 @@
-"""Frame sources: videos (mp4, avi, mkv) and image folders behind one interface, and their errors."""
+"""Frame sources: videos (mp4, avi, mkv) and image folders behind one interface, and their errors
+(one line on stderr, FFmpeg's and OpenCV's own log lines included)."""
+
+import os
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
-from _scenes import ladder_video, write_folder, write_video
+from _scenes import ladder_video, write_folder, write_h264, write_video
 
 from hexbug_tracking.errors import VideoError
 from hexbug_tracking.io.video import ArraySource, ImageFolder, TruncatedVideoError, VideoFile, open_source
@@ -112,3 +117,29 @@ def test_folder_mixed_sizes(tmp_path, frames):
     cv2.imwrite(str(folder / "frame_00002.png"), frames[0][:100, :100])
     with pytest.raises(VideoError, match="one size"):
         list(open_source(folder))
+
+
+def _bad_inputs(tmp_path, frames):
+    """Unreadable videos of every kind, by name; FFmpeg and OpenCV have something to say about each."""
+    (tmp_path / "random.mp4").write_bytes(np.random.default_rng(0).bytes(100_000))
+    (tmp_path / "text.avi").write_text("this is not a video\n" * 100)
+    (tmp_path / "empty.mp4").write_bytes(b"")
+    h264 = write_h264(frames, tmp_path / "full.mp4").read_bytes()
+    (tmp_path / "cut_before_index.mp4").write_bytes(h264[: len(h264) * 2 // 3])
+    mkv = write_video(frames, tmp_path / "full.mkv", codec="FFV1").read_bytes()
+    (tmp_path / "truncated.mkv").write_bytes(mkv[: len(mkv) // 2])
+    return ["random.mp4", "text.avi", "empty.mp4", "cut_before_index.mp4", "truncated.mkv", "missing.mp4"]
+
+
+def test_bad_video_prints_exactly_one_line(tmp_path, frames):
+    """Run in a subprocess: FFmpeg's and OpenCV's native log lines go to the process's stderr, which
+    pytest's capture of Python's sys.stderr does not see."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("OPENCV_")}  # the defaults a user gets
+    for name in _bad_inputs(tmp_path, frames):
+        out = subprocess.run([sys.executable, "-c", "import sys; from modelfit.cli import main; sys.exit(main())",
+                              "track", str(tmp_path / name), "--width", "2", "--length", "4", "-o",
+                              str(tmp_path / "t.parquet"), "--quiet"],
+                             capture_output=True, text=True, timeout=120, env=env)
+        lines = out.stderr.splitlines()
+        assert out.returncode == 2, (name, out.stderr)
+        assert len(lines) == 1 and lines[0].startswith(f"hexbug track: error: {tmp_path / name}:"), (name, lines)

@@ -23,7 +23,7 @@ class Key:
     ----------
     kind : type or str
         ``float``, ``int``, ``str``, ``bool``, ``list`` (of numbers), ``"pair"`` (two numbers),
-        ``"colour"`` ([R, G, B], integers 0..255) or ``"table"``.
+        ``"colour"`` ([R, G, B], integers 0..255), ``"colours"`` (a list of colours) or ``"table"``.
     default : object
         Value when the key is not given (``None``: derived from other keys).
     lo, hi : float, optional
@@ -56,7 +56,8 @@ class Key:
         if self.choices:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         special = {list: "a list of numbers", "pair": "a list of two numbers",
-                   "colour": "an [R, G, B] list of integers 0..255", "table": "a table"}
+                   "colour": "an [R, G, B] list of integers 0..255",
+                   "colours": "a list of [R, G, B] lists of integers 0..255", "table": "a table"}
         if self.kind in special:
             return special[self.kind]
         lo = "" if self.lo is None else (f"> {self.lo}" if self.lo_open else f">= {self.lo}")
@@ -70,6 +71,10 @@ class Key:
             if not isinstance(value, dict):
                 raise ValueError(f"{label} must be {self.describe()}, got {type(value).__name__}")
             return dict(value)
+        if self.kind == "colours":
+            if not isinstance(value, list):
+                raise ValueError(f"{label} must be {self.describe()}, got {value!r}")
+            return [Key("colour", None).check(v, f"{label}[{i}]") for i, v in enumerate(value)]
         if self.kind in (list, "pair", "colour"):
             size = {list: None, "pair": 2, "colour": 3}[self.kind]
             if (not isinstance(value, list) or (size is not None and len(value) != size)

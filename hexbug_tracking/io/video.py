@@ -15,8 +15,18 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import cv2
-import numpy as np
+# FFmpeg's and OpenCV's own log lines ("moov atom not found", "[ WARN:0] ... can't be used to capture")
+# go to the process's stderr and would come before the one-line error this module raises: FFmpeg is
+# made quiet (its level is read when OpenCV first opens a file through it) and OpenCV's warnings are
+# dropped, unless the user set these variables (e.g. OPENCV_FFMPEG_LOGLEVEL=32 to see FFmpeg's messages).
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # AV_LOG_QUIET
+os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+if os.environ["OPENCV_LOG_LEVEL"] == "ERROR":  # cv2 may have been imported before the variable was set
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
 
 from ..errors import VideoError
 

@@ -23,7 +23,14 @@ from hexbug_tracking.io.schema import Key
 
 from .render import BOX, DISC, draw_shapes
 
-__all__ = ["EFFECTS", "EFFECT_CODES", "effect_rng", "ImagingChain", "visibility"]
+__all__ = ["EFFECTS", "EFFECT_CODES", "effect_rng", "ImagingChain", "visibility", "edge_visibility",
+           "MIN_EDGE_VISIBLE"]
+
+#: A ring is visible (the truth's ``visible``) when at least this fraction of its outer edge is in view:
+#: the tracker measures such a ring from the visible part (``hexbug_tracking.detect.rings``).
+MIN_EDGE_VISIBLE = 0.5
+#: Points per ring edge at which :func:`edge_visibility` tests the occluders.
+_EDGE_SAMPLES = 720
 
 
 #: Every effect a scene may name, with its parameters (all optional, defaults shown).
@@ -43,7 +50,12 @@ EFFECTS: dict[str, dict[str, Key]] = {
                                                        "steps per frame allow; centred on the frame time)"),
     },
     "occlusion": {
-        "node": Key(int, -1, -1, None, doc="occlude this node (a disc following it); -1: use region"),
+        "node": Key(int, -1, -1, None, doc="occlude this node (an object following it); -1: use region"),
+        "edge_visible": Key(float, 0.0, 0, 1, doc="with node: fraction of the ring's outer edge left in view (0: "
+                                                   "a disc hides the whole ring; else a box covers the rest, "
+                                                   "cut by a chord)"),
+        "angle_deg": Key(float, 0.0, -360, 360, doc="with edge_visible: direction of the covered side from the "
+                                                     "ring centre (degrees, image frame)"),
         "region": Key(list, [], doc="[x, y, width, height] of a fixed occluding rectangle (pixels)"),
         "start_frame": Key(int, 0, 0, None, doc="first occluded frame"),
         "n_frames": Key(int, 12, 1, None, doc="number of occluded frames"),
@@ -114,8 +126,34 @@ def _in_window(e, frame):
     return frame >= start and (n < 0 or frame < start + n)
 
 
-def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer_px: float) -> np.ndarray:
-    """Which nodes can be seen in each frame.
+def _occluder_shape(e, positions, ring_outer_px):
+    """The shape-table row (:func:`~modelfit.scenes.render.draw_shapes`) of an occluder, given the
+    node positions (N, 2) of the frame."""
+    if e["node"] < 0:
+        x, y, w, h = e["region"]
+        return np.array([BOX, x + w / 2, y + h / 2, 1.0, 0.0, w / 2, h / 2, 0.0], float)
+    x, y = positions[e["node"]]
+    reach = ring_outer_px + 6.0
+    if e["edge_visible"] <= 0:
+        return np.array([DISC, x, y, reach, 0, 0, 0, 0], float)
+    # a box beyond the chord at distance d that leaves the fraction edge_visible of the outer edge in view
+    d = ring_outer_px * np.cos(np.pi * (1.0 - e["edge_visible"]))
+    c, s = np.cos(np.radians(e["angle_deg"])), np.sin(np.radians(e["angle_deg"]))
+    mid = (d + reach) / 2
+    return np.array([BOX, x + mid * c, y + mid * s, c, s, (reach - d) / 2, reach, 0.0], float)
+
+
+def _covers(shape, x, y):
+    """True where the shape covers the points (x, y) (same arrays), pixels."""
+    if shape[0] == DISC:
+        return np.hypot(x - shape[1], y - shape[2]) < shape[3]
+    dx, dy = x - shape[1], y - shape[2]
+    along, across = shape[3] * dx + shape[4] * dy, -shape[4] * dx + shape[3] * dy
+    return (np.abs(along) < shape[5]) & (np.abs(across) < shape[6])
+
+
+def edge_visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer_px: float) -> np.ndarray:
+    """Fraction of each ring's outer edge in view in each frame.
 
     Parameters
     ----------
@@ -126,29 +164,45 @@ def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer
     frames : (T,) int array
         Frame indices.
     ring_outer_px : float
-        Outer ring radius: a ring that overlaps an occluding region is counted as not visible.
+        Outer ring radius (pixels).
 
     Returns
     -------
-    (T, N) bool array
-        False for a missing node, an occluded node, or a NaN position.
+    (T, N) float array
+        1 for a ring in full view, 0 for a missing node or a NaN position; occluders (``occlusion``)
+        hide the part of the edge circle they cover (tested at 720 points).
     """
     positions = np.asarray(positions, float)
     frames = np.asarray(frames)
-    vis = np.all(np.isfinite(positions), axis=-1)
+    frac = np.all(np.isfinite(positions), axis=-1).astype(float)
+    ang = 2 * np.pi * (np.arange(_EDGE_SAMPLES) + 0.5) / _EDGE_SAMPLES
+    ring = ring_outer_px * np.column_stack([np.cos(ang), np.sin(ang)])
+    hidden = {}
     for e in effects:
         if e["type"] not in ("missing_node", "occlusion"):
             continue
-        window = np.array([_in_window(e, int(f)) for f in frames])
-        if e["type"] == "missing_node" or e["node"] >= 0:
-            vis[window, e["node"]] = False
-        else:
-            x, y, w, h = e["region"]
-            px = np.clip(positions[..., 0], x, x + w)
-            py = np.clip(positions[..., 1], y, y + h)
-            near = np.hypot(positions[..., 0] - px, positions[..., 1] - py) < ring_outer_px
-            vis &= ~(near & window[:, None])
-    return vis
+        for k in np.flatnonzero([_in_window(e, int(f)) for f in frames]):
+            if e["type"] == "missing_node":
+                frac[k, e["node"]] = 0.0
+                continue
+            shape = _occluder_shape(e, positions[k], ring_outer_px)
+            nodes = [e["node"]] if e["node"] >= 0 else range(positions.shape[1])
+            for i in nodes:
+                pts = positions[k, i] + ring
+                mask = hidden.setdefault((k, i), np.zeros(_EDGE_SAMPLES, bool))
+                mask |= _covers(shape, pts[:, 0], pts[:, 1])
+    for (k, i), mask in hidden.items():
+        frac[k, i] = min(frac[k, i], 1.0 - mask.mean())
+    return frac
+
+
+def visibility(effects, positions: np.ndarray, frames: np.ndarray, *, ring_outer_px: float) -> np.ndarray:
+    """Which nodes can be measured in each frame: at least :data:`MIN_EDGE_VISIBLE` of the ring's edge in view.
+
+    Parameters and shapes as :func:`edge_visibility`; returns a (T, N) bool array, False for a
+    missing node, a ring hidden beyond that fraction, or a NaN position.
+    """
+    return edge_visibility(effects, positions, frames, ring_outer_px=ring_outer_px) >= MIN_EDGE_VISIBLE
 
 
 _noise_kernel = None
@@ -296,13 +350,7 @@ class ImagingChain:
             if not _in_window(e, frame):
                 continue
             grey = np.full((1, 3), e["grey"], np.float32)
-            if e["node"] >= 0:
-                x, y = positions[e["node"]]
-                params = np.array([[DISC, x, y, self.ring_outer_px + 6.0, 0, 0, 0, 0]], float)
-            else:
-                x, y, w, h = e["region"]
-                params = np.array([[BOX, x + w / 2, y + h / 2, 1.0, 0.0, w / 2, h / 2, 0.0]], float)
-            draw_shapes(image, params, grey, np.zeros((0, 2)))
+            draw_shapes(image, _occluder_shape(e, positions, self.ring_outer_px)[None], grey, np.zeros((0, 2)))
 
     def optics(self, image: np.ndarray, frame: int) -> np.ndarray:
         """Camera shake, blur, gain map, flicker, contrast and sensor noise, in that order.

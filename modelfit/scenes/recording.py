@@ -28,7 +28,7 @@ from hexbug_tracking.progress import progress as progress_bar
 
 from ..model.exposure import exposure_sampling, exposure_windows
 from ..model.simulate import simulate_ladder
-from .effects import ImagingChain, visibility
+from .effects import MIN_EDGE_VISIBLE, ImagingChain, edge_visibility, visibility
 from .h264 import h264_crf, write_h264
 from .render import render_frame
 from .scene import Scene, camera_mapping, load_scene, render_style, resolve, write_resolved
@@ -172,7 +172,9 @@ class SceneVideo:
         frames = np.arange(len(self.positions))
         drawn_effects = [e for e in scene.effects if e["type"] == "missing_node"]
         self.drawn = visibility(drawn_effects, self.positions, frames, ring_outer_px=self.style.ring_outer_px)
-        self.visible = visibility(scene.effects, self.positions, frames, ring_outer_px=self.style.ring_outer_px)
+        self.edge_visible = edge_visibility(scene.effects, self.positions, frames,
+                                            ring_outer_px=self.style.ring_outer_px)
+        self.visible = self.edge_visible >= MIN_EDGE_VISIBLE
         st = scene.structure
         self.bonds = Ladder(st["width"], st["length"], st["prestretch"]).bonds
         self._canvas = np.empty((h, w, 3), np.float32)
@@ -251,12 +253,14 @@ class SceneVideo:
         return self.chain.finish(self._float_frame(i))
 
     def truth(self) -> pd.DataFrame:
-        """The ground truth as a tracks table (plus ``visible``; ``shake_dx``, ``shake_dy`` with camera shake).
+        """The ground truth as a tracks table (plus ``visible``, ``edge_visible``; ``shake_dx``, ``shake_dy``
+        with camera shake).
 
         ``x``, ``y`` are the ring centres in pixels in the steady camera frame (with camera shake the
         image shows them at ``x + shake_dx``, ``y + shake_dy``); ``theta`` is the Hexbug's
-        tail-to-head angle; ``visible`` is False for a missing or occluded node, whose ``x``, ``y``,
-        ``theta`` are still the true ones.
+        tail-to-head angle; ``edge_visible`` is the fraction of the ring's outer edge in view and
+        ``visible`` is False for a missing node or a ring hidden beyond half its edge, whose ``x``,
+        ``y``, ``theta`` are still the true ones.
         """
         t_ = len(self.positions)
         st, cam = self.scene.structure, self.scene.camera
@@ -265,7 +269,7 @@ class SceneVideo:
                         time_unit="s", source=f"hexbug scene {self.scene.source}", producer="hexbug scene",
                         camera=Camera(exposure=blur[0]["exposure"] if blur else 0.0, px_per_la=self.mapping.px_per_la),
                         reference_positions=self.mapping.reference_px, parameters=resolve(self.scene))
-        columns = {"visible": self.visible}
+        columns = {"visible": self.visible, "edge_visible": self.edge_visible}
         if self.chain.shake is not None:
             columns.update(shake_dx=self.chain.shake[:t_, 0], shake_dy=self.chain.shake[:t_, 1])
         return tracks_from_arrays(self.positions, self.theta, meta, columns=columns)

@@ -57,6 +57,9 @@ class Style:
         Thickness of the clamped end bars (pixels).
     floor, ring, spring, bar, body, marker : (3,) tuple of float
         Colours.
+    body_colours : tuple of (3,) tuples
+        Per-node body colours, cycled over the nodes (a ladder of Hexbugs of assorted colours);
+        empty: every body is ``body``.
     """
 
     ring_inner_px: float
@@ -77,6 +80,7 @@ class Style:
     bar: tuple = (110.0, 110.0, 110.0)
     body: tuple = (60.0, 150.0, 60.0)
     marker: tuple = (40.0, 40.0, 220.0)
+    body_colours: tuple = ()
 
     @property
     def ring_outer_px(self) -> float:
@@ -199,10 +203,12 @@ def frame_shapes(positions: np.ndarray, theta: np.ndarray, style: Style, *,
         for i in np.flatnonzero(vis):
             bx = positions[i, 0] + style.body_offset_px * c[i]
             by = positions[i, 1] + style.body_offset_px * s[i]
+            body = style.body_colours[i % len(style.body_colours)] if style.body_colours else style.body
             add(BOX, (bx, by, c[i], s[i], style.body_length_px / 2, style.body_width_px / 2,
-                      min(style.body_corner_px, style.body_width_px / 2)), style.body)
-            add(DISC, (bx + style.marker_offset_px * c[i], by + style.marker_offset_px * s[i],
-                       style.marker_radius_px), style.marker)
+                      min(style.body_corner_px, style.body_width_px / 2)), body)
+            if style.marker_radius_px > 0:
+                add(DISC, (bx + style.marker_offset_px * c[i], by + style.marker_offset_px * s[i],
+                           style.marker_radius_px), style.marker)
     params = np.array(rows, float).reshape(-1, _N_PARAMS)
     colours = np.array(cols, np.float32).reshape(-1, 3)
     vertices = np.concatenate(verts) if verts else np.zeros((0, 2))

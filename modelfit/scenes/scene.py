@@ -109,6 +109,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "spring_wire_cm": Key(float, 0.12, 0, 100, lo_open=True),
         "bar_width_cm": Key(float, 2.0, 0, 100, lo_open=True), "bar_overhang_cm": Key(float, 6.0, 0, 1000),
         **{name: Key("colour", None) for name in _COLOURS_LIGHT_ON_DARK},
+        "body_colours": Key("colours", [], doc="per-node body colours [[R, G, B], ...], cycled over the nodes "
+                                               "(Hexbugs of assorted colours); empty: body_colour for all"),
     },
 }
 _TABLES = tuple(SCHEMA) + ("effects",)
@@ -442,4 +444,5 @@ def render_style(scene: Scene):
                  spring_coils=a["spring_coils"], spring_radius_px=a["spring_diameter_cm"] * k / 2,
                  spring_wire_px=a["spring_wire_cm"] * k, bar_width_px=a["bar_width_cm"] * k,
                  floor=bgr(a["floor_colour"]), ring=bgr(a["ring_colour"]), spring=bgr(a["spring_colour"]),
-                 bar=bgr(a["wall_colour"]), body=bgr(a["body_colour"]), marker=bgr(a["marker_colour"]))
+                 bar=bgr(a["wall_colour"]), body=bgr(a["body_colour"]), marker=bgr(a["marker_colour"]),
+                 body_colours=tuple(bgr(c) for c in a["body_colours"]))
