@@ -17,7 +17,8 @@ def add_arguments(p) -> None:
     p.add_argument("--length", type=int, required=True, help="number of free columns L")
     p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
                    help=f"alpha = l_eq / l0 (default {DEFAULT_PRESTRETCH})")
-    p.add_argument("-k", "--modes", type=int, default=None, help="only the lowest K modes")
+    p.add_argument("-k", "--modes", type=int, default=None,
+                   help="only the lowest K modes, completed to whole degenerate levels")
     p.add_argument("-o", "--output", type=Path, default=None, help="folder for modes.csv and modes.png")
 
 

@@ -18,6 +18,10 @@ read these same tables.
 Two implementations draw the same numbers: the numba kernels (:func:`fill_normals`, used by every
 numba integrator) and the plain numpy reference (:func:`normals_numpy`, used by the numpy engine and
 the tests). Lane state: a ``(4, L)`` uint64 array, rows ``a, b, c, counter``, updated in place.
+
+The kernels of :mod:`modelfit.model._kernels` inline :func:`fill_normals`; numba's on-disk cache of
+those kernels does not notice a change in this file, so after editing it clear the cache
+(``modelfit/model/__pycache__/_kernels*.nb*``) or touch ``_kernels.py``.
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["LAYERS", "ZIG_R", "seed_lanes", "fill_normals", "normals_numpy", "next_numpy"]
+__all__ = ["LAYERS", "ZIG_R", "ZIG_W", "ZIG_K", "ZIG_F", "seed_lanes", "fill_normals", "normals_numpy", "next_numpy"]
 
 #: Layers of the ziggurat (a power of two: the layer index is the low bits of a word).
 LAYERS = 1024
@@ -56,7 +60,6 @@ def _ziggurat(r: float = ZIG_R, layers: int = LAYERS):
 
 ZIG_W, ZIG_K, ZIG_F = _ziggurat()
 _MASK = np.uint64(LAYERS - 1)
-_U01_SHIFT = np.uint64(11)
 _U01_SCALE = 2.0 ** -53
 
 
