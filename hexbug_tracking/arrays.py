@@ -94,7 +94,8 @@ class TrackArrays:
         """The recording's lattice frame: fitted to the exact reference positions when the metadata
         has them, else to the per-node median positions (:func:`~hexbug_tracking.geometry.lattice_frame`)."""
         st = self.metadata.structure
-        return lattice_frame(self.positions, (st.width, st.length), reference=self.metadata.reference_positions)
+        return lattice_frame(self.positions, (st.width, st.length), reference=self.metadata.reference_positions,
+                             sites=st.sites())
 
 
 def tracks_to_arrays(table: pd.DataFrame) -> TrackArrays:

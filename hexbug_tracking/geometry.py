@@ -87,11 +87,11 @@ def _ideal_lattice(shape) -> np.ndarray:
     return np.column_stack([cols, rows]).astype(float)
 
 
-def lattice_frame(positions, shape, *, reference=None) -> LatticeFrame:
-    """Least-squares fit of the ideal W x L square lattice to node positions.
+def lattice_frame(positions, shape, *, reference=None, sites=None) -> LatticeFrame:
+    """Least-squares fit of the ideal W x L square lattice (or of a network's rest sites) to node positions.
 
     The fit is a similarity transform (rotation, translation, spacing; no reflection) of the ideal
-    lattice ``(col, row)`` onto the positions, in closed form (2D Procrustes).
+    lattice ``(col, row)``, or of ``sites``, onto the positions, in closed form (2D Procrustes).
 
     Parameters
     ----------
@@ -103,6 +103,10 @@ def lattice_frame(positions, shape, *, reference=None) -> LatticeFrame:
     reference : (N, 2) float array, optional
         Exact reference positions (e.g. from a simulation); the frame is fitted to them and they
         are returned as ``reference`` unchanged.
+    sites : (N, 2) float array, optional
+        The rest positions of a network that is not the W x L grid, in lattice spacings (its ``x``
+        axis becomes ``e_par``; :meth:`hexbug_tracking.io.metadata.Structure.sites`); default the
+        grid ``(col, row)``.
 
     Returns
     -------
@@ -134,7 +138,7 @@ def lattice_frame(positions, shape, *, reference=None) -> LatticeFrame:
     if pos.shape != (n, 2):
         raise LatticeError(f"expected positions for {n} = {width} x {length} nodes, got shape {pos.shape}; "
                            "check --width/--length")
-    ideal = _ideal_lattice((width, length))
+    ideal = _ideal_lattice((width, length)) if sites is None else np.asarray(sites, dtype=float).reshape(n, 2)
     ok = np.isfinite(pos).all(axis=1)
     if ok.sum() < 2 or (width > 1 and length > 1 and ok.sum() < 3):
         raise LatticeError(f"only {int(ok.sum())} of {n} nodes were ever seen: cannot fit the lattice frame")

@@ -1,9 +1,12 @@
 """Spring networks, the active ladder, its dynamical matrix and its normal modes.
 
-A :class:`SpringNetwork` is any central-force network: free nodes at reference positions, clamped
-anchors, and bonds (pairs of node or anchor indices) with a rest length and a stiffness. The
-dynamical matrix of the prestressed network and its normal modes are what both the tracker (mode
-projections of measured polarities) and the simulator (the elastic force ``-M u``) use.
+A :class:`SpringNetwork` is any spring network: free nodes at reference positions, clamped anchors,
+bonds (pairs of node or anchor indices) with a rest length and a stiffness, and optional bending
+terms (three-body angular springs, :mod:`hexbug_tracking.bending`: the bending and shear of real
+springs between finite rings). The dynamical matrix of the prestressed network and its normal
+modes are what both the tracker (mode projections of measured polarities) and the simulator (the
+elastic force ``-M u``) use. Other builders (triangular patch, chain, the builders by name) are in
+:mod:`hexbug_tracking.networks`, the network file in :mod:`hexbug_tracking.io.network`.
 
 Conventions (docs/architecture.md): the state vector is laid out node by node, ``x`` of node ``i`` at
 index ``2 i`` and ``y`` at ``2 i + 1``; stiffness is in units of ``k``, so that ``omega^2`` is in
@@ -17,15 +20,20 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
 
+from .bending import CLAMP, bending_gradients, bending_terms, end_stiffness
 from .errors import LatticeError, ParameterError
 
 __all__ = [
     "SpringNetwork",
     "Ladder",
+    "relax",
+    "with_bending",
     "NormalModes",
     "FloppyModeWarning",
     "dynamical_matrix",
+    "dynamical_matrix_terms",
     "normal_modes",
     "ladder_mode_closed_form",
     "DEFAULT_PRESTRETCH",
@@ -49,7 +57,7 @@ class FloppyModeWarning(UserWarning):
 
 @dataclass(frozen=True, eq=False)
 class SpringNetwork:
-    """A central-force spring network with free nodes and clamped anchors.
+    """A spring network with free nodes, clamped anchors and optional bending terms.
 
     Parameters
     ----------
@@ -70,6 +78,18 @@ class SpringNetwork:
         Lattice spacing (same unit as ``positions``), when the network is a lattice.
     prestretch : float
         ``alpha = l_eq / l0`` of the stretched bonds, when meaningful.
+    angles : (T, 3) int array
+        Bending terms ``(i, j, k)``: the angle at node ``j`` between its bonds to ``i`` and ``k``, or
+        ``(i, j, -1)``: the direction of the bond from anchor ``j`` to ``i`` (a clamped end); see
+        :mod:`hexbug_tracking.bending`. Their rest angles are the reference ones.
+    angle_stiffness : (T,) float array
+        Energy ``(1/2) c (angle change)^2`` of each term: ``c`` in units of k times the length unit squared.
+    bond_class, angle_class : tuple of str
+        A class name per bond and per bending term (e.g. ``"row"``, ``"rung"``), default ``"bond"`` and
+        ``"bending"``: what the structure inference (:mod:`modelfit.fit.structure`) fits one
+        coefficient for.
+    name : str
+        What the network is (e.g. ``"ladder 2 x 12"``), for the metadata and the figures.
 
     Examples
     --------
@@ -88,6 +108,11 @@ class SpringNetwork:
     shape: tuple[int, int] | None = None
     spacing: float = 1.0
     prestretch: float = 1.0
+    angles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int64))
+    angle_stiffness: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    bond_class: tuple = ()
+    angle_class: tuple = ()
+    name: str = ""
 
     def __post_init__(self):
         positions = np.asarray(self.positions, dtype=float)
@@ -95,6 +120,8 @@ class SpringNetwork:
         bonds = np.asarray(self.bonds, dtype=np.int64).reshape(-1, 2)
         rest = np.asarray(self.rest_lengths, dtype=float).reshape(-1)
         stiff = np.asarray(self.stiffness, dtype=float).reshape(-1)
+        angles = np.asarray(self.angles, dtype=np.int64).reshape(-1, 3)
+        angle_stiff = np.asarray(self.angle_stiffness, dtype=float).reshape(-1)
         if positions.ndim != 2 or positions.shape[1] != 2 or len(positions) == 0:
             raise LatticeError(f"positions must be an (N, 2) array with N >= 1, got shape {positions.shape}")
         n_total = len(positions) + len(anchors)
@@ -113,10 +140,63 @@ class SpringNetwork:
             raise LatticeError("two bonded points sit at the same reference position")
         if self.shape is not None and self.shape[0] * self.shape[1] != len(positions):
             raise LatticeError(f"shape {self.shape} does not match {len(positions)} nodes")
+        self._check_angles(angles, angle_stiff, n_total, len(positions))
+        bond_class = tuple(str(c) for c in self.bond_class) or ("bond",) * len(bonds)
+        angle_class = tuple(str(c) for c in self.angle_class) or ("bending",) * len(angles)
+        if len(bond_class) != len(bonds) or len(angle_class) != len(angles):
+            raise LatticeError(f"bond_class ({len(bond_class)}) and angle_class ({len(angle_class)}) must name every "
+                               f"bond ({len(bonds)}) and bending term ({len(angles)})")
+        object.__setattr__(self, "bond_class", bond_class)
+        object.__setattr__(self, "angle_class", angle_class)
         for name, value in [("positions", positions), ("anchors", anchors), ("bonds", bonds),
-                            ("rest_lengths", rest), ("stiffness", stiff)]:
+                            ("rest_lengths", rest), ("stiffness", stiff), ("angles", angles),
+                            ("angle_stiffness", angle_stiff)]:
             value.setflags(write=False)
             object.__setattr__(self, name, value)
+
+    @staticmethod
+    def _check_angles(angles, stiffness, n_total, n_free):
+        if len(stiffness) != len(angles):
+            raise LatticeError(f"angles ({len(angles)}) and angle_stiffness ({len(stiffness)}) must have the same length")
+        if not len(angles):
+            return
+        if angles.min() < CLAMP or angles.max() >= n_total or np.any(angles[:, :2] < 0):
+            raise LatticeError(f"bending-term indices must lie in [0, {n_total}) (the third may be -1: a clamp)")
+        if np.any(~np.isfinite(stiffness)) or np.any(stiffness < 0):
+            raise LatticeError("bending stiffnesses must be finite and >= 0")
+        clamp = angles[:, 2] == CLAMP
+        if np.any(angles[clamp, 1] < n_free) or np.any(angles[~clamp, 1] >= n_free):
+            raise LatticeError("a bending term's vertex j is a free node, or an anchor for a clamp (i, j, -1)")
+        if np.any(angles[:, 0] == angles[:, 1]) or np.any(angles[~clamp, 2] == angles[~clamp, 1]) \
+                or np.any(angles[~clamp, 0] == angles[~clamp, 2]):
+            raise LatticeError("a bending term (i, j, k) needs three different nodes")
+
+    @property
+    def has_bending(self) -> bool:
+        """True when the network has bending terms (three-body angular springs)."""
+        return len(self.angles) > 0
+
+    def replace(self, **changes) -> "SpringNetwork":
+        """A copy with some fields changed (``stiffness=``, ``angle_stiffness=``, ...)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    def ideal(self) -> "SpringNetwork":
+        """The same network without its bending terms: point nodes and central forces (the paper's idealization)."""
+        if not self.has_bending:
+            return self
+        name = self.name.replace(" with bending", "")
+        return self.replace(angles=np.zeros((0, 3), dtype=np.int64), angle_stiffness=np.zeros(0), angle_class=(),
+                            name=name)
+
+    def scaled(self, spacing: float) -> "SpringNetwork":
+        """The same network with every length scaled so that its spacing is ``spacing`` (same dynamical matrix)."""
+        f = float(spacing) / self.spacing
+        if f == 1.0:
+            return self
+        return self.replace(positions=self.positions * f, anchors=self.anchors * f, rest_lengths=self.rest_lengths * f,
+                            angle_stiffness=self.angle_stiffness * f * f, spacing=float(spacing))
 
     @staticmethod
     def _lengths(positions, anchors, bonds):
@@ -161,7 +241,8 @@ class SpringNetwork:
 
 
 def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, spacing: float = 1.0,
-           stiffness: float = 1.0, rung_stiffness: float | None = None) -> SpringNetwork:
+           stiffness: float = 1.0, rung_stiffness: float | None = None, rung_prestretch: float = 1.0,
+           bending: float = 0.0, ring_radius: float = 0.0) -> SpringNetwork:
     """The active ladder: W rows x L free columns on a square lattice, clamped at both ends.
 
     Reading of the paper's geometry (Fig. 1a and Sec. II B): the nodes sit on a square lattice of
@@ -170,7 +251,7 @@ def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, s
     experiment). The ``(L + 1)`` longitudinal springs of each row have rest length
     ``l0 = l_eq / alpha`` and so are stretched by ``alpha = prestretch`` (:data:`DEFAULT_PRESTRETCH`);
     the rungs joining neighbouring rows are at their rest length (nothing holds the ladder open across
-    its width). This is the reading under which the lowest mode is the first in-phase transverse
+    its width) unless ``rung_prestretch`` says otherwise. This is the reading under which the lowest mode is the first in-phase transverse
     mode with ``omega_1^2 = 4 (1 - 1/alpha) sin^2(pi / (2 (L + 1))) ~ 0.0127`` for L = 12, as in the
     paper ("~ 0.01"), and the transverse stiffness does not depend on W, as the paper notes for the
     idealized network.
@@ -187,18 +268,33 @@ def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, s
         Spring constant of the longitudinal springs, units of k.
     rung_stiffness : float, optional
         Spring constant of the rungs (default: ``stiffness``).
+    rung_prestretch : float
+        ``l_eq / l0`` of the rungs (>= 1; default 1: at rest). Stretched rungs pull the rows
+        together against the end bars: the reference positions are then the relaxed equilibrium of
+        the geometric network (:func:`relax`), rows bowed inwards, not the square lattice.
+    bending : float
+        Flexural rigidity ``B`` of the springs in units of ``k l_eq^3`` (default 0: central forces
+        only). With ``ring_radius``, the three-body terms of :mod:`hexbug_tracking.bending`: each
+        spring's end stiffness is ``6 B l^2 / l_f^3``, ``l_f`` its free length between the rings.
+    ring_radius : float
+        Outer radius ``R`` of the rings in units of ``l_eq`` (0 <= R < 0.5; default 0: point nodes);
+        the end bars have no ring (``l_f = l - R`` for the two end springs of a row).
 
     Returns
     -------
     SpringNetwork
         Nodes in row-major order (node = row * L + col); row 0 is the top row (smallest y) and
-        column 0 the left column (smallest x).
+        column 0 the left column (smallest x). Bond classes ``"row"`` (the longitudinal springs,
+        those to the end bars included) and ``"rung"``.
 
     Examples
     --------
     >>> ladder = Ladder(2, 12)
     >>> ladder.n_nodes, ladder.shape, len(ladder.bonds)
     (24, (2, 12), 38)
+    >>> real = Ladder(2, 12, bending=0.01, ring_radius=0.33)  # the springs bend, the rings are 0.66 l_eq wide
+    >>> len(real.angles), round(float(normal_modes(real, k=1).omega2[0]), 4)
+    (76, 0.0219)
     """
     width, length = int(width), int(length)
     if width < 1 or length < 1:
@@ -207,6 +303,13 @@ def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, s
         raise ParameterError(f"prestretch must be >= 1 (springs stretched, not compressed), got {prestretch}")
     if spacing <= 0 or stiffness <= 0:
         raise ParameterError("spacing and stiffness must be positive")
+    if not np.isfinite(rung_prestretch) or rung_prestretch < 1:
+        raise ParameterError(f"rung_prestretch must be >= 1 (rungs stretched or at rest), got {rung_prestretch}")
+    if not (np.isfinite(bending) and bending >= 0):
+        raise ParameterError(f"bending (the springs' flexural rigidity, units of k l_eq^3) must be >= 0, got {bending}")
+    if not (np.isfinite(ring_radius) and 0 <= ring_radius < 0.5):
+        raise ParameterError(f"ring_radius must lie in [0, 0.5) lattice spacings (rings must not touch), "
+                             f"got {ring_radius}")
     rung_stiffness = stiffness if rung_stiffness is None else rung_stiffness
     rows, cols = np.divmod(np.arange(width * length), length)
     positions = np.column_stack([cols * spacing, rows * spacing]).astype(float)
@@ -224,17 +327,104 @@ def Ladder(width: int, length: int, prestretch: float = DEFAULT_PRESTRETCH, *, s
             bonds.append((a, b)); rest.append(l0); stiff.append(stiffness)
     for r in range(width - 1):
         for c in range(length):
-            bonds.append((r * length + c, (r + 1) * length + c)); rest.append(spacing); stiff.append(rung_stiffness)
-    return SpringNetwork(positions=positions, anchors=anchors, bonds=np.array(bonds),
-                         rest_lengths=np.array(rest), stiffness=np.array(stiff),
-                         shape=(width, length), spacing=float(spacing), prestretch=float(prestretch))
+            bonds.append((r * length + c, (r + 1) * length + c)); rest.append(spacing / rung_prestretch)
+            stiff.append(rung_stiffness)
+    classes = ("row",) * (width * (length + 1)) + ("rung",) * ((width - 1) * length)
+    name = f"ladder {width} x {length}" + (f", rungs stretched {rung_prestretch:g}" if rung_prestretch != 1 else "")
+    network = SpringNetwork(positions=positions, anchors=anchors, bonds=np.array(bonds),
+                            rest_lengths=np.array(rest), stiffness=np.array(stiff), shape=(width, length),
+                            spacing=float(spacing), prestretch=float(prestretch), bond_class=classes, name=name)
+    if rung_prestretch != 1:
+        network = relax(network)
+    if bending > 0:
+        network = with_bending(network, bending, ring_radius)
+    return network
+
+
+def with_bending(network: SpringNetwork, bending: float, ring_radius: float = 0.0) -> SpringNetwork:
+    """``network`` with the three-body terms of springs of flexural rigidity ``bending`` between rings.
+
+    Parameters
+    ----------
+    network : SpringNetwork
+        Its bending terms, if any, are replaced.
+    bending : float
+        Flexural rigidity ``B`` of every spring, units of ``k l^3`` (``l`` = ``network.spacing``).
+    ring_radius : float
+        Ring radius in units of ``network.spacing``; anchors have none.
+
+    Returns
+    -------
+    SpringNetwork
+        With ``angles``, ``angle_stiffness`` and ``angle_class`` from
+        :func:`hexbug_tracking.bending.bending_terms` (end stiffness ``6 B l^2 / l_f^3`` per spring).
+
+    Examples
+    --------
+    >>> net = with_bending(Ladder(1, 3), 0.01)
+    >>> len(net.angles), sorted(set(net.angle_class))
+    (5, ['row clamp', 'row-row 180'])
+    """
+    s = network.spacing
+    lengths = network.bond_lengths
+    free_ends = np.sum(network.bonds < network.n_nodes, axis=1)
+    free = lengths - free_ends * ring_radius * s
+    if np.any(free <= 0):
+        raise ParameterError(f"ring_radius = {ring_radius} leaves no free spring between two rings (the shortest "
+                             f"bond is {lengths.min() / s:.3g} spacings long)")
+    kappa = end_stiffness(lengths, free, bending * s ** 3) * network.stiffness
+    points = np.vstack([network.positions, network.anchors])
+    terms, c, classes = bending_terms(points, network.bonds, network.n_nodes, kappa, network.bond_class)
+    name = network.ideal().name + " with bending"
+    return network.replace(angles=terms, angle_stiffness=c, angle_class=tuple(classes), name=name)
+
+
+def relax(network: SpringNetwork, *, tol: float = 1e-12, max_iter: int = 50) -> SpringNetwork:
+    """The network at the mechanical equilibrium of its (geometric) springs, anchors held: Newton's method.
+
+    The reference positions of a :class:`SpringNetwork` must be an equilibrium (the dynamical matrix
+    is the Hessian there). Starting from the given positions, ``x <- x + M(x)^-1 F(x)`` with ``F`` the
+    net spring force and ``M`` the Hessian of the spring energy (the dynamical-matrix formula holds
+    at any configuration), until ``|F| < tol`` times the largest bond tension.
+
+    Raises
+    ------
+    LatticeError
+        No equilibrium nearby (the network collapses, or the iteration does not converge).
+
+    Examples
+    --------
+    >>> net = Ladder(2, 4, rung_prestretch=1.2)   # stretched rungs pull the two rows together
+    >>> gap = net.positions[4:, 1] - net.positions[:4, 1]
+    >>> bool(gap.max() < 1.0), float(abs(net.residual_forces()).max()) < 1e-10
+    (True, True)
+    """
+    net = network.ideal()
+    scale = max(float(np.max(np.abs(net.stiffness * (net.bond_lengths - net.rest_lengths)))), 1e-300)
+    for _ in range(max_iter):
+        force = net.residual_forces()
+        if np.abs(force).max() <= tol * scale:
+            break
+        try:
+            step = spsolve(dynamical_matrix(net).tocsc(), force.ravel()).reshape(-1, 2)
+        except (RuntimeError, ValueError):
+            step = np.full_like(force, np.nan)
+        if not np.all(np.isfinite(step)):
+            raise LatticeError(f"{network.name or 'the network'}: no mechanical equilibrium near the given positions "
+                               "(the Hessian is singular: a floppy or collapsing network)")
+        net = net.replace(positions=net.positions + step)
+    else:
+        raise LatticeError(f"{network.name or 'the network'}: the relaxation to mechanical equilibrium did not converge "
+                           f"in {max_iter} Newton steps")
+    return network.replace(positions=net.positions)
 
 
 def dynamical_matrix(network: SpringNetwork) -> sp.csr_matrix:
     """Dynamical matrix of the prestressed network, (2N, 2N) sparse, units of k.
 
     Each bond contributes ``k [e e^T + (1 - l0/l)(I - e e^T)]``: its stiffness along the bond
-    direction ``e`` and its tension ``k (l - l0)`` divided by its length across it.
+    direction ``e`` and its tension ``k (l - l0)`` divided by its length across it. Each bending term
+    contributes ``c g g^T``, ``g`` the gradient of its angle (:func:`hexbug_tracking.bending.bending_gradients`).
 
     Returns
     -------
@@ -262,10 +452,96 @@ def dynamical_matrix(network: SpringNetwork) -> sp.csr_matrix:
                 rows.append((2 * p + ab)[:, None].repeat(2, 1).ravel())
                 cols.append((2 * q + ab)[None, :].repeat(2, 0).ravel())
                 vals.append(sign * k_b.ravel())
+    if network.has_bending:
+        r, c, v = _bending_entries(network, network.angle_stiffness)
+        rows.append(r), cols.append(c), vals.append(v)
     matrix = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                            shape=(2 * n, 2 * n)).tocsr()
     matrix.sum_duplicates()
     matrix.eliminate_zeros()
+    return matrix
+
+
+def _bending_entries(network: SpringNetwork, weights: np.ndarray):
+    """COO entries (rows, cols, values) of ``sum_t w_t g_t g_t^T`` over the network's bending terms."""
+    points = np.vstack([network.positions, network.anchors])
+    idx, g = bending_gradients(points, network.angles, network.n_nodes)
+    a, b = np.meshgrid(np.arange(6), np.arange(6), indexing="ij")
+    r, c = idx[:, a.ravel()], idx[:, b.ravel()]
+    v = np.asarray(weights, float)[:, None] * g[:, a.ravel()] * g[:, b.ravel()]
+    keep = (r >= 0) & (c >= 0)
+    return r[keep], c[keep], v[keep]
+
+
+def dynamical_matrix_terms(network: SpringNetwork) -> list[tuple[str, sp.csr_matrix, float]]:
+    """The dynamical matrix split by class: ``dynamical_matrix(network) = sum coefficient * matrix``.
+
+    Per bond class ``c``: ``"c stiffness"``, the sum over its bonds of ``(k_b / k_c) e e^T`` with
+    coefficient ``k_c`` (the class's mean spring constant, units of k), and ``"c tension"``, the sum
+    of ``(t_b / t_c) (I - e e^T)`` with ``t_b = k_b (1 - l0_b / l_b)`` and coefficient ``t_c`` (its mean;
+    unit weights and coefficient 0 for a class at rest). Per bending class: ``"<class>"``, the sum of
+    ``(c_t / c_cls) g g^T`` with coefficient ``c_cls`` (mean bending stiffness). These are the
+    structure's linear-response parameters that :mod:`modelfit.fit.structure` fits.
+
+    Returns
+    -------
+    list of (name, (2N, 2N) csr_matrix, float)
+
+    Examples
+    --------
+    >>> terms = dynamical_matrix_terms(Ladder(2, 12))
+    >>> [(name, round(c, 4)) for name, _, c in terms]
+    [('row stiffness', 1.0), ('row tension', 0.2188), ('rung stiffness', 1.0), ('rung tension', 0.0)]
+    >>> total = sum(c * m for _, m, c in terms)
+    >>> bool(abs(total - dynamical_matrix(Ladder(2, 12))).max() < 1e-12)
+    True
+    """
+    n = network.n_nodes
+    e = network.bond_directions
+    outer = e[:, :, None] * e[:, None, :]
+    across = np.eye(2) - outer
+    tension = network.stiffness * (1.0 - network.rest_lengths / network.bond_lengths)
+    out = []
+
+    def assemble(blocks, members):
+        rows, cols, vals = [], [], []
+        ab = np.arange(2)
+        for (i, j), k_b in zip(network.bonds[members], blocks):
+            for p, q, sign in ((i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)):
+                if p < n and q < n:
+                    rows.append((2 * p + ab)[:, None].repeat(2, 1).ravel())
+                    cols.append((2 * q + ab)[None, :].repeat(2, 0).ravel())
+                    vals.append(sign * k_b.ravel())
+        return _csr(rows, cols, vals, n)
+
+    classes = np.array(network.bond_class)
+    for name in dict.fromkeys(network.bond_class):
+        members = np.flatnonzero(classes == name)
+        k_c = float(np.mean(network.stiffness[members]))
+        t_c = float(np.mean(tension[members]))
+        at_rest = abs(t_c) <= 1e-12 * k_c
+        w_t = network.stiffness[members] / k_c if at_rest else tension[members] / t_c
+        out.append((f"{name} stiffness", assemble((network.stiffness[members] / k_c)[:, None, None] * outer[members],
+                                                  members), k_c))
+        out.append((f"{name} tension", assemble(w_t[:, None, None] * across[members], members),
+                    0.0 if at_rest else t_c))
+    angle_classes = np.array(network.angle_class)
+    for name in dict.fromkeys(network.angle_class):
+        members = np.flatnonzero(angle_classes == name)
+        c_cls = float(np.mean(network.angle_stiffness[members]))
+        weights = np.zeros(len(network.angles))
+        weights[members] = network.angle_stiffness[members] / c_cls if c_cls > 0 else 1.0
+        r, c, v = _bending_entries(network, weights)
+        out.append((name, _csr([r], [c], [v], n), c_cls))
+    return out
+
+
+def _csr(rows, cols, vals, n) -> sp.csr_matrix:
+    if not rows:
+        return sp.csr_matrix((2 * n, 2 * n))
+    matrix = sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(2 * n, 2 * n)).tocsr()
+    matrix.sum_duplicates()
     return matrix
 
 
@@ -281,8 +557,9 @@ class NormalModes:
         Unit eigenvectors ``phi_k`` (columns), node-by-node layout, deterministic sign, an
         orthonormal and reproducible basis inside degenerate levels.
     kind : (K,) str array
-        ``"transverse"`` when most of the weight lies across the lattice (``y``), else
-        ``"longitudinal"``.
+        For a W x L lattice (a long axis, ``x``): ``"transverse"`` when most of the weight lies across
+        it (``y``), else ``"longitudinal"``. For a network without one (``shape`` None: a triangular
+        patch, a network file without ``shape``): the dominant direction, ``"y"`` or ``"x"``.
     harmonic : (K,) int array
         For a W x L lattice, the number m of half-waves along the length (1..L); 0 otherwise.
     branch : (K,) int array
@@ -453,7 +730,10 @@ def _lowest_sparse(matrix: sp.csr_matrix, k: int) -> tuple[np.ndarray, np.ndarra
 
 def _label(network: SpringNetwork, vectors: np.ndarray):
     weight_y = np.sum(vectors[1::2] ** 2, axis=0)
-    kind = np.where(weight_y > 0.5, "transverse", "longitudinal")
+    if network.shape is not None:  # a lattice with a long axis (x): across it, along it
+        kind = np.where(weight_y > 0.5, "transverse", "longitudinal")
+    else:  # no long axis: the dominant direction of the network's frame
+        kind = np.where(weight_y > 0.5, "y", "x")
     n_modes = vectors.shape[1]
     harmonic = np.zeros(n_modes, dtype=int)
     branch = np.zeros(n_modes, dtype=int)

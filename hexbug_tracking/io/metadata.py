@@ -43,40 +43,101 @@ EXACT_PRODUCERS = ("hexbug simulate", "hexbug scene", "replica")
 
 @dataclass(frozen=True, eq=False)
 class Structure:
-    """What was filmed or simulated: a W x L ladder (rows x free columns) and its prestretch.
+    """What was filmed or simulated: the ideal W x L ladder and its prestretch, or any spring network.
 
     Attributes
     ----------
     width, length : int
-        W rows and L free columns; node ``row * L + col``.
+        W rows and L free columns; node ``row * L + col``. A network that is not a W x L lattice
+        (a triangular patch, a network file without ``shape``) is one row of its N nodes: W = 1,
+        L = N, ``col`` = node.
     prestretch : float
         ``alpha = l_eq / l0`` of the longitudinal springs (:data:`~hexbug_tracking.lattice.DEFAULT_PRESTRETCH`
         when nobody said otherwise).
+    network_data : dict or None
+        The network itself (:func:`hexbug_tracking.io.network.network_to_dict`, every node, bond and
+        bending term) when it is not the ideal ladder; None for the ideal W x L ladder at
+        ``prestretch`` (what every file written before networks says).
 
     Examples
     --------
     >>> st = Structure(3, 10, 1.5)
-    >>> st.n_nodes, st.network().shape
-    (30, (3, 10))
+    >>> st.n_nodes, st.network().shape, st.name
+    (30, (3, 10), 'ladder 3 x 10')
+    >>> from hexbug_tracking.networks import TriangularLattice
+    >>> patch = Structure.from_network(TriangularLattice(3))
+    >>> patch.width, patch.length, patch.name
+    (1, 19, 'triangular patch of 19 nodes (side 3)')
     """
 
     width: int
     length: int
     prestretch: float = DEFAULT_PRESTRETCH
+    network_data: dict | None = None
+
+    def __post_init__(self):
+        if self.network_data is not None:
+            data = self.network_data
+            n_free = len(data.get("nodes") or []) - len(data.get("clamped") or [])
+            if "builder" not in data and n_free != self.width * self.length:
+                raise TracksFileError(f"the metadata's network has {n_free} free nodes, not W x L = {self.width} x "
+                                      f"{self.length}")
+
+    @classmethod
+    def from_network(cls, network) -> "Structure":
+        """The structure of a :class:`~hexbug_tracking.lattice.SpringNetwork` (any spacing)."""
+        from ..lattice import Ladder
+        from .network import network_to_dict
+
+        width, length = network.shape if network.shape is not None else (1, network.n_nodes)
+        if network.shape is not None and not network.has_bending:
+            ideal = Ladder(width, length, network.prestretch, spacing=network.spacing)
+            if (len(ideal.bonds) == len(network.bonds) and np.array_equal(ideal.bonds, network.bonds)
+                    and np.allclose(ideal.positions, network.positions) and np.allclose(ideal.anchors, network.anchors)
+                    and np.allclose(ideal.rest_lengths, network.rest_lengths)
+                    and np.allclose(ideal.stiffness, network.stiffness)):
+                return cls(int(width), int(length), float(network.prestretch))
+        return cls(int(width), int(length), float(network.prestretch), network_to_dict(network))
 
     @property
     def n_nodes(self) -> int:
         """N = W * L."""
         return self.width * self.length
 
-    def network(self, *, spacing: float = 1.0):
-        """The spring network of this structure (:func:`~hexbug_tracking.lattice.Ladder`)."""
-        from ..lattice import Ladder
+    @property
+    def name(self) -> str:
+        """What the network is (e.g. ``"ladder 2 x 12"``)."""
+        if self.network_data is None:
+            return f"ladder {self.width} x {self.length}"
+        return self.network_data.get("name") or f"network of {self.n_nodes} nodes"
 
-        return Ladder(self.width, self.length, self.prestretch, spacing=spacing)
+    def network(self, *, spacing: float = 1.0):
+        """The spring network of this structure, lattice spacing ``spacing`` (:func:`~hexbug_tracking.lattice.Ladder`
+        for the ideal ladder)."""
+        if self.network_data is None:
+            from ..lattice import Ladder
+
+            return Ladder(self.width, self.length, self.prestretch, spacing=spacing)
+        from .network import network_from_dict
+
+        if "_network" not in self.__dict__:  # parsed once
+            object.__setattr__(self, "_network", network_from_dict(self.network_data,
+                                                                   source=f"the metadata's network {self.name!r}"))
+        return self.__dict__["_network"].scaled(spacing)
+
+    def sites(self) -> np.ndarray | None:
+        """(N, 2) rest positions of the nodes in lattice spacings, when the network is not the ideal W x L grid
+        (None: the grid ``(col, row)``)."""
+        if self.network_data is None:
+            return None
+        net = self.network()
+        return net.positions / net.spacing
 
     def to_dict(self) -> dict:
-        return {"width": self.width, "length": self.length, "prestretch": self.prestretch}
+        out = {"width": self.width, "length": self.length, "prestretch": self.prestretch}
+        if self.network_data is not None:
+            out["network"] = self.network_data
+        return out
 
 
 def check_exposure(exposure: float | None) -> float | None:
@@ -253,7 +314,7 @@ class Metadata:
                                   f"software's ({SCHEMA_VERSION}); update the suite")
         st = data["structure"]
         structure = Structure(int(st["width"]), int(st["length"]),
-                              float(st.get("prestretch") or DEFAULT_PRESTRETCH))
+                              float(st.get("prestretch") or DEFAULT_PRESTRETCH), st.get("network"))
         cam = data.get("camera") or {}
         return cls(structure=structure, fps=float(data.get("fps") or fps or 0.0), units=data.get("units", "px"),
                    time_unit=data.get("time_unit", "s"), source=data.get("source") or source,

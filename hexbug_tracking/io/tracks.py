@@ -305,6 +305,9 @@ def validate_tracks(table: pd.DataFrame, *, metadata: Metadata | None = None, st
         metadata = _metadata_from(out, stored, source)
     if width is not None or length is not None or prestretch is not None:
         st = metadata.structure
+        if st.network_data is not None:
+            raise LatticeError(f"{source}: --width, --length and --prestretch describe the ideal ladder only; this table "
+                               f"names its network ({st.name}): give the network instead (e.g. --structure FILE)")
         metadata = metadata.replace(structure=Structure(st.width if width is None else int(width),
                                                         st.length if length is None else int(length),
                                                         st.prestretch if prestretch is None else float(prestretch)))

@@ -27,8 +27,12 @@ Choices made here (documented once):
   ziggurat; both engines draw the same numbers), seeded from a ``SeedSequence`` of four words of the
   run's generator. ``D = 0`` draws no random numbers in the dynamics.
 * **Extras** are built only when asked: ``nonlinear=True`` (geometric springs from the network's
-  bonds and rest lengths instead of ``M``), ``pinned=`` (nodes held at ``u = 0``; their polarity
+  bonds and rest lengths instead of ``M``; central forces only: a network with bending terms is
+  linear-response only and is refused), ``pinned=`` (nodes held at ``u = 0``; their polarity
   still diffuses).
+* **Any network**: the linear path integrates ``-M u`` with ``M = dynamical_matrix(network)``, bending
+  terms included (:mod:`hexbug_tracking.bending`); a measured structure is a network too
+  (:func:`modelfit.fit.structure.measured_network`), so every structure goes through this one path.
 """
 
 from __future__ import annotations
@@ -288,7 +292,8 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
     engine : {"auto", "numba", "numpy"}
         ``numba`` (sparse kernel; ``auto``) or the dense numpy reference.
     nonlinear : bool
-        Geometric (finite-extension) spring forces from the bonds instead of ``-M u``.
+        Geometric (finite-extension) spring forces from the bonds instead of ``-M u`` (central-force
+        networks only: bending terms are linear-response, ``ParameterError``).
     pinned : sequence of int, optional
         Nodes held at ``u = 0``.
     progress : bool
@@ -325,6 +330,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
         raise ParameterError(f"integrator must be 'euler' or 'heun', got {integrator!r}")
     if not isinstance(network, SpringNetwork):
         raise ParameterError(f"network must be a SpringNetwork (e.g. Ladder(2, 12)), got {type(network).__name__}")
+    if nonlinear and network.has_bending:
+        raise ParameterError(f"nonlinear=True integrates geometric central-force springs only; {network.name or 'this network'} "
+                             f"has {len(network.angles)} bending terms, which are linear-response: use nonlinear=False")
     if not (np.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt must be a positive time step in units of gamma/k, got {dt}")
     n_steps, save_every = int(n_steps), int(save_every)
@@ -468,7 +476,8 @@ def trajectory_to_tracks(traj: Trajectory, network: SpringNetwork, *, px_per_la:
     traj : Trajectory
         A single run, or a multi-run trajectory with ``run`` given.
     network : SpringNetwork
-        The simulated structure (reference positions, W x L shape).
+        The simulated structure (reference positions; any network: one that is not a W x L lattice
+        is one row of N nodes, and the metadata's structure names it).
     px_per_la : float, optional
         Camera scale. Default: model units (``x, y`` in l_a, metadata ``units = "model"``); when
         given, ``x, y`` and the reference positions are in pixels (``units = "px"``). Time stays in
@@ -481,7 +490,8 @@ def trajectory_to_tracks(traj: Trajectory, network: SpringNetwork, *, px_per_la:
     DataFrame
         Columns frame, time, node, row, col, x, y, theta; its metadata: units ``"model"`` (or
         ``"px"``), time unit ``"model"``, ``fps`` (frames per model time unit), the structure
-        (W, L, prestretch), producer ``"hexbug simulate"``, the camera (exposure 0: instantaneous
+        (W, L, prestretch, and the network itself when it is not the ideal ladder), producer
+        ``"hexbug simulate"``, the camera (exposure 0: instantaneous
         samples; ``px_per_la``), the exact ``reference_positions`` and the simulation parameters.
 
     Examples
@@ -497,17 +507,14 @@ def trajectory_to_tracks(traj: Trajectory, network: SpringNetwork, *, px_per_la:
         if run is None:
             raise ParameterError(f"the trajectory holds {traj.n_runs} runs; say which with run=")
         traj = traj.run(run)
-    if network.shape is None:
-        raise ParameterError("a tracks table needs a W x L lattice network (network.shape is None)")
     n = traj.theta.shape[1]
     if n != network.n_nodes:
         raise ParameterError(f"the trajectory has {n} nodes but the network {network.n_nodes}")
     scale = 1.0 if px_per_la is None else float(px_per_la)
     if not (np.isfinite(scale) and scale > 0):
         raise ParameterError(f"px_per_la must be positive, got {px_per_la}")
-    width, length = network.shape
     ref = np.asarray(network.positions) * scale
-    meta = Metadata(structure=Structure(int(width), int(length), float(network.prestretch)),
+    meta = Metadata(structure=Structure.from_network(network),
                     fps=1.0 / (traj.params["dt"] * traj.params["save_every"]),
                     units="model" if px_per_la is None else "px", time_unit="model", source="simulation",
                     producer="hexbug simulate", camera=Camera(exposure=0.0, px_per_la=px_per_la),
