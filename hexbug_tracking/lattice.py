@@ -90,6 +90,10 @@ class SpringNetwork:
         coefficient for.
     name : str
         What the network is (e.g. ``"ladder 2 x 12"``), for the metadata and the figures.
+    linear_response : bool
+        The stiffnesses and tensions are the coefficients of a measured linear response
+        (:func:`modelfit.fit.structure.measured_network`), not forces in mechanical equilibrium at
+        the reference positions: the network is its dynamical matrix (simulated linearly only).
 
     Examples
     --------
@@ -113,6 +117,7 @@ class SpringNetwork:
     bond_class: tuple = ()
     angle_class: tuple = ()
     name: str = ""
+    linear_response: bool = False
 
     def __post_init__(self):
         positions = np.asarray(self.positions, dtype=float)

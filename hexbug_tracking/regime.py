@@ -55,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .spectrum import PEAK_MIN_PROMINENCE, PeakResult, PSDResult, find_peak, welch_psd
+from .spectrum import PEAK_MIN_PROMINENCE, PeakResult, PSDResult, find_peak, is_constant, welch_psd
 
 __all__ = ["REGIMES", "Regime", "DwellTimes", "classify_regime", "dwell_times", "reversal_indices",
            "count_reversals", "integrated_autocorrelation_time", "spectral_segment",
@@ -147,15 +147,11 @@ class Regime:
     summary: dict
 
 
-def _is_constant(x) -> bool:
-    return bool(np.ptp(x) <= 1e-12 * max(float(np.max(np.abs(x))), np.finfo(float).tiny))
-
-
 def integrated_autocorrelation_time(x) -> float:
     """Integrated autocorrelation time ``1 + 2 sum rho(lag)`` in samples (sum up to the first
     lag where the autocorrelation is not positive); 1 for a constant series."""
     x = np.asarray(x, dtype=float)
-    if len(x) < 3 or _is_constant(x):
+    if len(x) < 3 or is_constant(x):
         return 1.0
     x = x - x.mean()
     var = float(np.dot(x, x))

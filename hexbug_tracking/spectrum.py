@@ -24,8 +24,8 @@ from scipy.optimize import OptimizeWarning, curve_fit
 
 from .errors import ParameterError
 
-__all__ = ["PSDResult", "PeakResult", "welch_psd", "find_peak", "find_hump", "PEAK_MIN_PROMINENCE",
-           "HUMP_SMOOTHING", "HUMP_MIN_PROMINENCE"]
+__all__ = ["PSDResult", "PeakResult", "welch_psd", "find_peak", "find_hump", "is_constant",
+           "PEAK_MIN_PROMINENCE", "HUMP_SMOOTHING", "HUMP_MIN_PROMINENCE", "HUMP_MIN_BINS"]
 
 #: A peak must stand this many times above the mean spectrum below half its frequency.
 PEAK_MIN_PROMINENCE = 4.0
@@ -33,6 +33,8 @@ PEAK_MIN_PROMINENCE = 4.0
 HUMP_SMOOTHING = 0.1
 #: A hump must stand this many times above the smoothed spectrum's lowest value below it.
 HUMP_MIN_PROMINENCE = 1.5
+#: The hump is sought where a smoothing width holds at least this many frequency bins.
+HUMP_MIN_BINS = 2
 
 
 @dataclass(frozen=True)
@@ -143,7 +145,7 @@ def welch_psd(x, *, fs: float, nperseg: int | None = None) -> PSDResult:
     with np.errstate(under="ignore"):
         freq, psd = signal.welch(x, fs=fs, window="hann", nperseg=nperseg, noverlap=noverlap,
                                  detrend="constant", scaling="density")
-    if _is_constant(x):  # rounding noise of a constant series is not a spectrum
+    if is_constant(x):  # rounding noise of a constant series is not a spectrum
         psd = np.zeros_like(psd)
     n_segments = 1 + (n - nperseg) // (nperseg - noverlap)
     return PSDResult(frequency=freq, psd=psd, window="hann", nperseg=nperseg, noverlap=noverlap,
@@ -225,7 +227,7 @@ def find_peak(frequency, psd, *, min_prominence: float = PEAK_MIN_PROMINENCE) ->
     return PeakResult(centre, 2 * np.pi * centre, sigma, float(f[k]), prominence, reason)
 
 
-def _is_constant(x) -> bool:
+def is_constant(x) -> bool:
     """True when ``x`` varies by no more than floating-point rounding of its values."""
     return bool(np.ptp(x) <= 1e-12 * max(float(np.max(np.abs(x))), np.finfo(float).tiny))
 
@@ -237,11 +239,14 @@ def find_hump(frequency, psd, *, smoothing: float = HUMP_SMOOTHING,
     A long Welch segment resolves a broad spectral hump into many noisy bins, and the largest bin
     (:func:`find_peak`) is then a spike somewhere on it. Here the spectrum is first averaged in
     cells of ``smoothing / 3`` in ``ln f`` (each cell weighs the same, however many bins it holds)
-    and smoothed by a Gaussian of standard deviation ``smoothing`` in ``ln f``; the hump is the
+    and smoothed by a Gaussian of standard deviation ``smoothing`` in ``ln f``, from the frequency
+    where that width holds ``HUMP_MIN_BINS`` bins (below, it would smooth nothing); the hump is the
     largest interior maximum of that curve, if it stands at least ``min_prominence`` times above the
     lowest smoothed value at lower frequencies; its centre is the vertex of the parabola
     ``ln S = a + b ln f + c (ln f)^2`` fitted to the (unsmoothed) cell means over the half-maximum
     region of the smoothed hump. The constant bias of ``ln`` of a periodogram does not move the vertex.
+    Meant for a hump several smoothing widths wide; a peak only a few bins wide is :func:`find_peak`'s
+    (the smoothing widens it unevenly in ``ln f`` and the vertex comes out low).
 
     Parameters
     ----------
@@ -270,11 +275,13 @@ def find_hump(frequency, psd, *, smoothing: float = HUMP_SMOOTHING,
     """
     f = np.asarray(frequency, dtype=float)
     p = np.asarray(psd, dtype=float)
-    keep = np.isfinite(f) & np.isfinite(p) & (f > 0) & (p > 0)
-    if keep.sum() < 8:
-        return PeakResult(None, None, None, None, None, "spectrum too short (fewer than 8 positive bins)")
     if not (np.isfinite(smoothing) and smoothing > 0):
         raise ParameterError(f"the hump smoothing must be a positive width in ln f, got {smoothing}")
+    step_f = float(np.min(np.diff(f))) if len(f) > 1 else 0.0
+    # below HUMP_MIN_BINS bins per smoothing width the "smoothed" spectrum is single noisy bins
+    keep = np.isfinite(f) & np.isfinite(p) & (p > 0) & (f >= HUMP_MIN_BINS * step_f / smoothing) & (f > 0)
+    if keep.sum() < 8:
+        return PeakResult(None, None, None, None, None, "spectrum too short (fewer than 8 positive bins)")
     x, y = np.log(f[keep]), np.log(p[keep])
     step = smoothing / 3.0
     cell = np.floor((x - x[0]) / step).astype(np.int64)

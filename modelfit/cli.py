@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "modelfit.commands.report",
     "modelfit.commands.track_batch",
     "modelfit.commands.demo",
+    "modelfit.commands.structure",
     "modelfit.commands.fit",
     "modelfit.commands.compare",
     "modelfit.commands.bench",

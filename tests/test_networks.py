@@ -219,6 +219,17 @@ def test_bad_network_file_is_one_line_naming_the_entry(case, tmp_path):
     assert "\n" not in str(err.value) and str(path) in str(err.value)
 
 
+def test_bad_network_files_on_the_command_line(tmp_path):
+    """The CLI prints one line and exits with status 2 (missing file, broken TOML)."""
+    broken = tmp_path / "broken.toml"
+    broken.write_text("nodes = [[0, 0]\n")
+    for path in (tmp_path / "missing.toml", broken):
+        out = subprocess.run([sys.executable, "-m", "modelfit.cli", "structure", str(tmp_path / "x.parquet"),
+                              "-o", str(tmp_path / "o"), "--network", str(path)], capture_output=True, text=True)
+        assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1, out.stderr
+        assert path.name in out.stderr
+
+
 def test_network_dict_of_a_chain():
     data = network_to_dict(Chain(3))
     assert data["clamped"] == [3, 4] and data["bonds"]["class"] == "row" and data["shape"] == [1, 3]

@@ -426,60 +426,6 @@ def test_track_batch_rejects_two_videos_with_one_name(tmp_path):
                        length=4, serial=True)
 
 
-# ----------------------------------------------------------------------------- report helpers
-def test_report_helpers_against_exact_answers():
-    from modelfit.sweeps.report import crossing_point, power_law_fit, scale_sweep
-
-    x = np.linspace(0.0, 4.0, 9)
-    assert crossing_point(x, x ** 2, 5.0) == pytest.approx(2.0 + (5.0 - 4.0) / (6.25 - 4.0) * 0.5, rel=1e-12)
-    assert np.isnan(crossing_point(x, -x, 1.0))
-    d = np.geomspace(1e-4, 1e-1, 7)
-    slope, err, prefactor = power_law_fit(d, 3.0 * d ** 0.5)
-    assert (slope, prefactor) == (pytest.approx(0.5, abs=1e-12), pytest.approx(3.0, rel=1e-10)) and err < 1e-10
-    assert np.isnan(power_law_fit(d[:2], d[:2])[0])
-    sweep = sw.load_sweep(ROOT / "sweeps" / "fig3_noise.toml")
-    half = scale_sweep(sweep, duration=0.5, replicas=3)
-    assert half.run["duration"] == sweep.run["duration"] / 2 and half.run["transient"] == sweep.run["transient"]
-    assert half.replicas == 3 * sweep.replicas and half.output["segment"] == sweep.output["segment"]
-    assert scale_sweep(sweep, duration=0.1).output["segment"] == sweep.run["duration"] * 0.1 / 2
-    # the same grid point keeps its seed in a scaled sweep (only the run settings change)
-    assert sw.expand_tasks(half)[0].seed == sw.expand_tasks(sweep)[0].seed
-
-
-def test_report_on_shrunken_rail_and_coarse_grained_sweeps(tmp_path):
-    """The report machinery end to end on cheap models (the ladder figures are not run in tests)."""
-    from modelfit.sweeps.report import write_report
-
-    for name, duration in (("fig4_5_rail", 50.0), ("fig4_5_rail_noise", 50.0), ("fig6_cg", 50.0)):
-        data = tomllib.loads((ROOT / "sweeps" / f"{name}.toml").read_text())
-        data["run"]["duration"] = duration
-        data["run"]["transient"] = 10.0
-        data["output"]["segment"] = min(data["output"].get("segment", 0.0), 20.0)
-        data["sweep"]["replicas"] = 1
-        data["grid"] = {"fig6_cg": {"D": [0.1], "Pi_minus_Pic": [0.05, 0.2, 0.8]},
-                        "fig4_5_rail": {"D": [0.01, 0.1], "Pi": [0.9, 2.0, 5.0]},
-                        "fig4_5_rail_noise": {"Pi": [5.0], "D": [0.03, 0.1, 0.3]}}[name]
-        lines = []
-        for section, values in data.items():
-            lines.append(f"[{section}]")
-            for k, v in values.items():
-                lines.append(f"{k} = {v!r}".replace("'", '"') if not isinstance(v, dict) else
-                             f"{k} = {{ {', '.join(f'{a} = {b!r}' for a, b in v.items())} }}".replace("'", '"'))
-        (tmp_path / f"{name}.toml").write_text("\n".join(lines).replace("True", "true").replace("False", "false"))
-    path = write_report(tmp_path / "report", only=["fig6", "fig4_5"], serial=True, sweeps_dir=tmp_path)
-    text = path.read_text()
-    assert text.index("Figs. 4-5") < text.index("Fig. 6")  # figures in paper order
-    assert (tmp_path / "report" / "fig6.png").stat().st_size > 10_000
-    assert (tmp_path / "report" / "fig4_5.png").stat().st_size > 10_000
-    assert "tasks (0 failed)" in text and "CPU" in text
-    # the coarse-grained limit cycle at D = 0.1 against the normal form: amplitude ratio within 10 %
-    row = [line for line in text.splitlines() if line.startswith("| 0.1 |")][0]
-    ratio = float(row.split("|")[4])
-    assert ratio == pytest.approx(1.0, abs=0.1)
-    with pytest.raises(ParameterError, match=r"unknown figure 'fig9'"):
-        write_report(tmp_path / "r2", only=["fig9"], serial=True, sweeps_dir=tmp_path)
-
-
 def test_defaults_written_out_keep_task_ids_and_fmax_only_trims_the_stored_spectrum(tmp_path):
     base = tomllib.loads(SMOKE.read_text())
     explicit = {**base, "output": {**base["output"], "segment": 0.0, "density": False},

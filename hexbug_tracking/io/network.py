@@ -17,6 +17,7 @@ A network file takes one of two forms. **A builder** and its parameters
     nodes = [[0.0, 0.0], [1.0, 0.0], [-1.0, 0.0], [2.0, 0.0]]   # rest positions, every node
     clamped = [2, 3]              # indices into nodes of the clamped ones
     relax = false                 # true: move the free nodes to the springs' equilibrium first
+    linear_response = false       # true: a measured linear response (hexbug structure), not an equilibrium
 
     [bonds]
     ends = [[2, 0], [0, 1], [1, 3]]   # indices into nodes
@@ -35,7 +36,8 @@ A network file takes one of two forms. **A builder** and its parameters
 
 Lengths are in any unit (the dynamical matrix is in units of k whatever it is). The rest
 positions must be a mechanical equilibrium of the springs (or ``relax = true``); a network that is
-not is refused, naming the node. In memory (and in a tracks table's metadata) the network is the
+not is refused, naming the node; except a measured structure (``linear_response = true``, what
+``hexbug structure`` writes), whose tensions are fitted coefficients of its dynamical matrix. In memory (and in a tracks table's metadata) the network is the
 plain dictionary of :func:`network_to_dict`, which :func:`network_from_dict` reads back.
 """
 
@@ -60,7 +62,7 @@ __all__ = ["read_network", "write_network", "network_from_dict", "network_to_dic
 EQUILIBRIUM_RTOL = 1e-6
 
 _TOP = {"name": Key(str, ""), "spacing": Key(float, None, 0, None, lo_open=True), "shape": Key("pair", None),
-        "nodes": None, "clamped": None, "relax": Key(bool, False), "prestretch": Key(float, None, 1),
+        "nodes": None, "clamped": None, "relax": Key(bool, False), "linear_response": Key(bool, False), "prestretch": Key(float, None, 1),
         "bonds": Key("table", None), "angles": Key("table", None), "bending": Key("table", None)}
 _BONDS = ("ends", "stiffness", "rest_length", "prestretch", "class")
 _ANGLES = ("terms", "stiffness", "class")
@@ -157,6 +159,8 @@ def network_to_dict(network: SpringNetwork) -> dict:
     data["clamped"] = list(range(n, n + len(network.anchors)))
     data["bonds"] = {"ends": network.bonds.tolist(), "stiffness": _compact(network.stiffness.tolist()),
                      "rest_length": _compact(network.rest_lengths.tolist()), "class": _compact(network.bond_class)}
+    if network.linear_response:
+        data["linear_response"] = True
     if network.has_bending:
         data["angles"] = {"terms": network.angles.tolist(), "stiffness": _compact(network.angle_stiffness.tolist()),
                           "class": _compact(network.angle_class)}
@@ -286,10 +290,10 @@ def _from_explicit(data, source):
     prestretch = top["prestretch"] or float(np.max(lengths / rest))
     network = SpringNetwork(positions=points[free], anchors=points[clamped], bonds=new[ends], rest_lengths=rest,
                             stiffness=np.array(stiff), shape=shape, spacing=spacing, prestretch=max(prestretch, 1.0),
-                            bond_class=tuple(classes), name=top["name"])
+                            bond_class=tuple(classes), name=top["name"], linear_response=top["linear_response"])
     if top["relax"]:
         network = relax(network)
-    else:
+    elif not top["linear_response"]:
         force = np.linalg.norm(network.residual_forces(), axis=1)
         worst = int(np.argmax(force))
         if force[worst] > EQUILIBRIUM_RTOL * max(np.abs(tension).max(), np.max(stiff) * spacing * 1e-12):

@@ -9,8 +9,9 @@ NAME = "fit"
 HELP = "fit the model's Pi and D (with 95 %% intervals) to a tracks table"
 DESCRIPTION = ("Fit the elasto-active coupling Pi and the angular noise D of eq:N_harmonic_approx to a tracks table "
                "(pixels and seconds from a video, or model units from a simulation; a plain CSV with only the tracks "
-               "columns works, the sampling interval comes from 'time'). The structure fitted is the one the file's "
-               "metadata names. Step 1: direct estimate from the equations of motion (v0, kappa, l_a, D_r with "
+               "columns works, the sampling interval comes from 'time'). The structure fitted is the ideal network of "
+               "the file's metadata (default), the structure measured from the same recording (--structure measured, "
+               "as 'hexbug structure'), or a network file. Step 1: direct estimate from the equations of motion (v0, kappa, l_a, D_r with "
                "units). Step 2: --budget replicas simulated like the recording refine it, give bootstrap intervals "
                "and a goodness of fit. A parameter the data cannot determine is reported as not identifiable (null "
                "value, unbounded interval, the reason).")
@@ -28,12 +29,18 @@ def add_fit_arguments(p, *, output_help: str, budget_help: str) -> None:
     p.add_argument("--width", type=int, default=None, help="number of rows W (default: from the file)")
     p.add_argument("--length", type=int, default=None, help="number of free columns L (default: from the file)")
     p.add_argument("--prestretch", type=float, default=None,
-                   help="alpha of the ideal ladder (default: from the file's metadata)")
+                   help="alpha of the ideal ladder (default: from the file's metadata; the ideal ladder only)")
+    p.add_argument("--structure", default="ideal", metavar="ideal|measured|FILE",
+                   help="the structure fitted: ideal = the metadata's network without bending terms (default), "
+                        "measured = measured from this recording first (FIT.json reports its omega1_squared in units "
+                        "of the longitudinal spring constant), or a network file (.toml/.json); the replicas are "
+                        "simulated with it")
     p.add_argument("-o", "--output", type=Path, required=True, help=output_help)
     p.add_argument("--budget", type=int, default=16, help=budget_help)
     p.add_argument("--seed", type=int, default=0, help="seed of the replicas (default 0)")
     p.add_argument("--separate-stiffness", action="store_true",
-                   help="fit separate longitudinal and transverse stiffness rates")
+                   help="fit separate longitudinal and transverse stiffness rates (a one-factor correction of the "
+                        "ideal structure only; it over-corrects real springs: prefer --structure measured)")
     p.add_argument("--noise-correction", choices=("auto", "on", "off"), default="auto",
                    help="estimator of the angular noise: on = covariance-based (unbiased under motion blur and "
                         "localization noise), off = plain variance (naive), auto = covariance-based unless the "
@@ -51,7 +58,7 @@ def run_fit(args):
 
     table = read_tracks(args.tracks, width=args.width, length=args.length, prestretch=args.prestretch)
     return fit_tracks(table, budget=args.budget, seed=args.seed, separate_stiffness=args.separate_stiffness,
-                      noise_correction=args.noise_correction, exposure=args.exposure)
+                      noise_correction=args.noise_correction, exposure=args.exposure, structure=args.structure)
 
 
 def main(args) -> None:

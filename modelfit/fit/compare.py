@@ -130,7 +130,7 @@ def model_curve(result, *, n_points: int = 7, frames: int | None = None, seed: i
     -------
     pis, rms : (n_points,) float arrays
     """
-    network = result.structure.network()
+    network = result.network if result.network is not None else result.structure.network()
     w1 = result.omega1_squared
     d = result.D.value
     pi_c = 2 * (w1 + d)

@@ -4,7 +4,10 @@
 :func:`modelfit.fit.direct.fit_direct` (step 1, equations of motion) and
 :func:`modelfit.fit.indirect.indirect_fit` (step 2, simulator: bias correction, parametric
 bootstrap, goodness of fit), and :func:`fit_document` assembles the FIT.json document. The structure
-fitted is the one the table's metadata names. Identifiability (step 3) is carried by
+fitted (``structure=``) is the ideal network of the table's metadata (its network without bending
+terms: for every file written before networks, the ideal W x L ladder), the structure measured from
+the same recording (:func:`modelfit.fit.structure.infer_structure`), or a network file; the
+replicas of step 2 are simulated with that very structure. Identifiability (step 3) is carried by
 :class:`~modelfit.fit.estimate.Estimate`: a parameter the data cannot determine has ``value None``
 (JSON ``null``), ``identifiable false``, an unbounded interval (upper bound ``null`` = infinity) and
 the reason, never NaN.
@@ -14,18 +17,22 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass
+from pathlib import Path
+from dataclasses import dataclass, field
 
 import pandas as pd
 
 from hexbug_tracking.arrays import tracks_to_arrays
+from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.io.files import to_json, write_json
 from hexbug_tracking.io.metadata import Structure, check_exposure
-from hexbug_tracking.lattice import normal_modes
+from hexbug_tracking.io.network import read_network
+from hexbug_tracking.lattice import SpringNetwork, normal_modes
 
 from .direct import DirectFit, fit_direct
 from .estimate import Estimate
 from .indirect import IndirectFit, check_budget, indirect_fit
+from .structure import infer_structure, measured_network
 
 __all__ = ["FitResult", "fit_tracks", "fit_document", "format_fit", "write_fit_json"]
 
@@ -39,11 +46,17 @@ class FitResult:
     direct : DirectFit
     indirect : IndirectFit
     structure : Structure
-        What was fitted (W, L, prestretch), from the table's metadata.
+        What the table's metadata names (W, L, prestretch, its network).
     omega1_squared : float
-        Lowest eigenvalue of the fitted network's dynamical matrix (units of k).
+        Lowest eigenvalue of the fitted network's dynamical matrix (units of k, the longitudinal
+        spring constant).
     seconds : float
     units : {"px", "model"}
+    network : SpringNetwork
+        The network fitted (spacing 1; the replicas were simulated with it).
+    structure_info : dict
+        Which structure was used (``used``: ``"ideal"``, ``"measured"`` or the file) and, for the
+        measured one, the structure fit's summary.
 
     Examples
     --------
@@ -59,6 +72,8 @@ class FitResult:
     omega1_squared: float
     seconds: float
     units: str
+    network: SpringNetwork | None = None
+    structure_info: dict = field(default_factory=dict)
 
     @property
     def Pi(self) -> Estimate:
@@ -70,7 +85,8 @@ class FitResult:
 
 
 def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate_stiffness: bool = False,
-               noise_correction: str = "auto", exposure: float | None = None, engine: str = "auto") -> FitResult:
+               noise_correction: str = "auto", exposure: float | None = None, engine: str = "auto",
+               structure="ideal") -> FitResult:
     """Fit the model to a tracks table (pixels and seconds, or model units).
 
     Parameters
@@ -83,7 +99,9 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
     seed : int
         Seed of the replicas.
     separate_stiffness : bool
-        Separate longitudinal / transverse stiffness rates in the direct fit.
+        Separate longitudinal / transverse stiffness rates in the direct fit: a one-parameter
+        correction of the ideal structure's transverse stiffness (it over-corrects the bending of real
+        springs), so only with ``structure="ideal"``; a measured or given structure has its own.
     noise_correction : {"auto", "on", "off"}
         The estimator of the angular noise (see :func:`~modelfit.fit.direct.estimate_direct`):
         ``off`` is the naive one, biased by motion blur and localization noise.
@@ -92,6 +110,13 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
         replicas of step 2 are averaged over it; see :mod:`modelfit.fit.noise`).
     engine : str
         Simulator engine.
+    structure : {"ideal", "measured"}, path or SpringNetwork
+        The structure fitted: ``"ideal"`` (default) the metadata's network without bending terms (for
+        today's tracks the ideal ladder; ``--prestretch`` on the command line changes its prestretch);
+        ``"measured"`` the structure measured from this recording first
+        (:func:`~modelfit.fit.structure.infer_structure`; its ``omega_1^2`` is in the units of the
+        longitudinal spring constant); a network file (:mod:`hexbug_tracking.io.network`) or a
+        network with as many nodes as the tracks.
 
     Returns
     -------
@@ -110,15 +135,64 @@ def fit_tracks(table: pd.DataFrame, *, budget: int = 16, seed: int = 0, separate
     budget = check_budget(budget)
     check_exposure(exposure)
     arrays = tracks_to_arrays(table)
-    structure = arrays.metadata.structure
-    network = structure.network()
+    structure_ = arrays.metadata.structure
+    network, info = fitted_network(arrays, structure, separate_stiffness=separate_stiffness, engine=engine)
     frame = arrays.lattice_frame()
     options = {"separate_stiffness": separate_stiffness, "noise_correction": noise_correction}
     direct = fit_direct(arrays, network=network, frame=frame, exposure=exposure, **options)
     indirect = indirect_fit(arrays, direct, network=network, spacing=frame.spacing, budget=budget, seed=seed,
                             engine=engine, fit_options=options)
     omega1_squared = float(normal_modes(network, k=1).omega2[0])
-    return FitResult(direct, indirect, structure, omega1_squared, _time.perf_counter() - t0, arrays.metadata.units)
+    return FitResult(direct, indirect, structure_, omega1_squared, _time.perf_counter() - t0, arrays.metadata.units,
+                     network, info)
+
+
+def fitted_network(arrays, structure="ideal", *, separate_stiffness: bool = False,
+                   engine: str = "auto") -> tuple[SpringNetwork, dict]:
+    """The network ``fit_tracks(structure=...)`` fits (spacing 1) and what FIT.json says about it.
+
+    The one check of ``--structure`` and of its combination with ``--separate-stiffness``.
+
+    Raises
+    ------
+    ParameterError
+        An unknown keyword, a network of another size, or ``separate_stiffness`` with a structure
+        other than the ideal one.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir, tracks_to_arrays
+    >>> arrays = tracks_to_arrays(read_tracks(sample_data_dir() / "sample_scene" / "truth.parquet"))
+    >>> network, info = fitted_network(arrays, "ideal")
+    >>> network.name, info["used"]
+    ('ladder 2 x 12', 'ideal')
+    """
+    meta_network = arrays.metadata.structure.network()
+    if isinstance(structure, str) and structure in ("ideal", "measured"):
+        used = structure
+    elif isinstance(structure, SpringNetwork):
+        used = structure.name or "network"
+    elif isinstance(structure, (str, Path)):
+        used = str(structure)
+    else:
+        raise ParameterError(f"the structure (--structure) is 'ideal', 'measured' or a network file, got {structure!r}")
+    if separate_stiffness and used != "ideal":
+        raise ParameterError("--separate-stiffness corrects the ideal structure's transverse stiffness by one factor; "
+                             f"with --structure {used} the structure has its own: drop --separate-stiffness")
+    info = {"used": used}
+    if structure == "ideal":
+        network = meta_network.ideal()
+    elif structure == "measured":
+        fit = infer_structure(arrays, network=meta_network, engine=engine)
+        network = measured_network(fit)
+        info["structure_fit"] = {k: v for k, v in fit.to_dict().items() if k not in ("modes", "diagnostics")}
+    else:
+        network = structure if isinstance(structure, SpringNetwork) else read_network(structure)
+        network = network.scaled(1.0)
+        if network.n_nodes != meta_network.n_nodes:
+            raise ParameterError(f"the network {used} has {network.n_nodes} nodes, the tracks {meta_network.n_nodes}")
+    info["network"] = network.name
+    return network, info
 
 
 def _interval(e: Estimate):
@@ -151,7 +225,10 @@ def fit_document(result: FitResult) -> dict:
         "physical": {k: v.to_dict() for k, v in d.physical.items()},
         "units": d.units,
         "noise_model": d.noise.to_dict() if d.noise is not None else None,
-        "ladder": {**result.structure.to_dict(), "omega1_squared": w1},
+        "ladder": {**{k: v for k, v in result.structure.to_dict().items() if k != "network"}, "omega1_squared": w1},
+        "structure": {**result.structure_info, "omega1_squared": w1,
+                      "omega1_squared_unit": "the longitudinal spring constant k (k/gamma = kappa)",
+                      "has_bending": bool(result.network is not None and result.network.has_bending)},
         "theory": {"Pi_c": pi_c, "Pi_over_Pi_c": (pi.value / pi_c) if (pi_c and pi.value) else None,
                    "onset_angular_frequency_model": math.sqrt(w1 * dd.value) if dd.value else None,
                    "onset_frequency": (math.sqrt(w1 * dd.value) * d.physical["kappa"].value / (2 * math.pi)

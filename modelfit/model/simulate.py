@@ -330,6 +330,9 @@ def simulate_ladder(network: SpringNetwork, *, pi, noise, n_steps: int, dt: floa
         raise ParameterError(f"integrator must be 'euler' or 'heun', got {integrator!r}")
     if not isinstance(network, SpringNetwork):
         raise ParameterError(f"network must be a SpringNetwork (e.g. Ladder(2, 12)), got {type(network).__name__}")
+    if nonlinear and network.linear_response:
+        raise ParameterError(f"{network.name or 'this network'} is a measured linear response, not springs in "
+                             "equilibrium: simulate it with nonlinear=False")
     if nonlinear and network.has_bending:
         raise ParameterError(f"nonlinear=True integrates geometric central-force springs only; {network.name or 'this network'} "
                              f"has {len(network.angles)} bending terms, which are linear-response: use nonlinear=False")

@@ -337,12 +337,16 @@ def cg_mode_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
 
     Observables: ``amplitude`` (half peak-to-peak of ``m`` on the limit cycle), ``omega_osc``
     (angular frequency from zero crossings), ``drift`` (from
-    :func:`modelfit.model.rail.coarse_mode_limit_cycle`, which chooses its own duration). If
+    :func:`modelfit.model.rail.coarse_mode_limit_cycle`, which chooses its own transient; 30 periods
+    ``2 pi / Omega`` are measured). If
     ``output.spectrum`` or ``output.timeseries``, a run of ``run.transient + run.duration`` with
     step ``run.dt`` gives the spectrum of ``m`` (and its peak) and the time series (t, u, m).
     The model is deterministic: ``seed`` is unused.
     """
-    cycle = coarse_mode_limit_cycle(point["Pi"], point["D"], omega1_sq=point["omega2"], engine=run["engine"])
+    # 30 periods 2 pi / Omega of measurement: at D <= 1e-4 far from threshold the cycle is a relaxation
+    # oscillation several times slower than Omega, and the default 6 would not hold two of its periods
+    cycle = coarse_mode_limit_cycle(point["Pi"], point["D"], omega1_sq=point["omega2"], n_periods=30,
+                                    engine=run["engine"])
     obs = {"amplitude": cycle.amplitude, "omega_osc": cycle.frequency, "drift": cycle.drift}
     curves = {}
     if output["spectrum"] or output["timeseries"]:
