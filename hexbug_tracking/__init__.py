@@ -9,6 +9,7 @@ layout, the data path and the contracts are in docs/architecture.md; this packag
 from __future__ import annotations
 
 from .errors import (
+    CameraError,
     HexbugError,
     LatticeError,
     ParameterError,
@@ -33,6 +34,9 @@ _API = {
     "open_source": "io.video", "sample_data_dir": "io.bundled",
     # video -> tracks
     "track_video": "track", "annotate_video": "annotate",
+    # camera geometry: the lens, its calibration, floor coordinates of a tilted camera
+    "CameraModel": "camera", "read_camera": "camera", "write_camera": "camera", "undistort_points": "camera",
+    "distort_points": "camera", "calibrate_camera": "calibration", "floor_coordinates": "floor",
     # tracks -> observables
     "tracks_to_arrays": "arrays", "TrackArrays": "arrays", "lattice_frame": "geometry",
     "LatticeFrame": "geometry", "polarizations": "observables", "mode_projections": "observables",
@@ -43,8 +47,8 @@ _API = {
     "plot_mode_shapes": "plots", "plot_analysis": "plots",
 }
 
-__all__ = ["HexbugError", "LatticeError", "ParameterError", "SceneError", "TracksFileError", "UnstableTimeStepError",
-           "VideoError", "__version__", *_API]
+__all__ = ["CameraError", "HexbugError", "LatticeError", "ParameterError", "SceneError", "TracksFileError",
+           "UnstableTimeStepError", "VideoError", "__version__", *_API]
 
 
 __getattr__, __dir__ = lazy_exports(__name__, _API, globals())

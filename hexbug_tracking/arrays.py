@@ -14,6 +14,13 @@ exact records such as simulations), are kept once; time stamps off the clock by 
 regular interval: :attr:`TrackArrays.clock` counts each case. The fit's replicas build the same :class:`TrackArrays`
 straight from the simulator's arrays, so experiment and model go through the very same code after
 this point.
+
+Which coordinates: a table with floor coordinates (``x_floor``, ``y_floor``, ``theta_floor``: a tilted
+or distorting camera, :func:`hexbug_tracking.floor.floor_coordinates`) gives arrays of those,
+and its arrays' metadata says so: ``units`` are ``"lattice"`` (spacings) or ``"cm"``, the
+reference positions are the rest lattice in those units (which defines the floor frame), and a
+``sigma_xy`` column is converted from pixels at the frame centre's scale. Any other table gives
+arrays of ``x``, ``y``, ``theta`` with its own metadata: this is the one place where the choice is made.
 """
 
 from __future__ import annotations
@@ -26,7 +33,8 @@ import pandas as pd
 from .geometry import LatticeFrame, lattice_frame
 from .io.metadata import Metadata
 from .errors import TracksFileError
-from .io.tracks import QUALITY_COLUMNS, as_tracks, tracks_metadata
+from .floor import rest_positions
+from .io.tracks import FLOOR_COLUMNS, QUALITY_COLUMNS, as_tracks, tracks_metadata
 
 __all__ = ["TrackArrays", "tracks_to_arrays", "CLOCK_TOLERANCE"]
 
@@ -46,9 +54,10 @@ class TrackArrays:
     time : (T,) float array
         Time of each frame, units of ``metadata.time_unit`` (interpolated for absent frames).
     positions : (T, N, 2) float array
-        ``x``, ``y`` in ``metadata.units``; NaN where not seen or absent.
+        ``x``, ``y`` (or the floor coordinates, module docstring) in ``metadata.units``; NaN where
+        not seen or absent.
     theta : (T, N) float array
-        Polarity angles, radians, same frame as ``x``, ``y``; NaN where not seen or absent.
+        Polarity angles, radians, same frame as the positions; NaN where not seen or absent.
     present : (T,) bool array
         Whether the table has rows for that frame.
     metadata : Metadata
@@ -124,6 +133,9 @@ def tracks_to_arrays(table: pd.DataFrame) -> TrackArrays:
     """
     table = as_tracks(table)
     meta = tracks_metadata(table)
+    columns = ("x", "y", "theta")
+    if all(c in table.columns for c in FLOOR_COLUMNS):  # a tilted camera's floor coordinates, when there are some
+        columns, meta = FLOOR_COLUMNS, _floor_metadata(meta)
     n = meta.structure.n_nodes
     frame_col = table["frame"].to_numpy(np.int64)
     node = table["node"].to_numpy(np.int64)
@@ -136,9 +148,9 @@ def tracks_to_arrays(table: pd.DataFrame) -> TrackArrays:
     idx, node = slot_of[row_frame][keep], node[keep]
     positions = np.full((n_slots, n, 2), np.nan)
     theta = np.full((n_slots, n), np.nan)
-    positions[idx, node, 0] = table["x"].to_numpy(float)[keep]
-    positions[idx, node, 1] = table["y"].to_numpy(float)[keep]
-    theta[idx, node] = table["theta"].to_numpy(float)[keep]
+    positions[idx, node, 0] = table[columns[0]].to_numpy(float)[keep]
+    positions[idx, node, 1] = table[columns[1]].to_numpy(float)[keep]
+    theta[idx, node] = table[columns[2]].to_numpy(float)[keep]
     bad = ~(np.isfinite(positions).all(axis=2) & np.isfinite(theta))
     positions[bad] = np.nan
     theta[bad] = np.nan
@@ -160,10 +172,21 @@ def tracks_to_arrays(table: pd.DataFrame) -> TrackArrays:
             quality[name] = np.full((n_slots, n), np.nan)
             quality[name][idx, node] = table[name].to_numpy(float)[keep]
             quality[name][bad | ~present[:, None]] = np.nan
+    if columns == FLOOR_COLUMNS and "sigma_xy" in quality:  # pixels -> floor units, at the frame centre's scale
+        quality["sigma_xy"] /= (meta.camera.calibration or {}).get("floor", {}).get("px_per_unit") or np.nan
     slots = np.arange(n_slots)
     t_kept = times.to_numpy(float)[kept]
     time = np.interp(slots, slot_of[kept], t_kept)
     return TrackArrays(int(table_frames[0]) + slots, time, positions, theta, present, meta, quality, clock)
+
+
+def _floor_metadata(meta: Metadata) -> Metadata:
+    """The metadata of arrays made from floor coordinates: their units (lattice spacings or cm, as
+    ``camera.calibration["floor"]`` says; lattice spacings when it says nothing) and the exact rest
+    lattice as the reference (the floor frame is defined by it)."""
+    floor = (meta.camera.calibration or {}).get("floor") or {}
+    units, spacing = floor.get("units", "lattice"), float(floor.get("spacing") or 1.0)
+    return meta.replace(units=units, reference_positions=rest_positions(meta.structure) * spacing)
 
 
 def _clock(frames: np.ndarray, times: np.ndarray, dt: float):

@@ -14,6 +14,7 @@ __all__ = [
     "UnstableTimeStepError",
     "VideoError",
     "SceneError",
+    "CameraError",
 ]
 
 
@@ -43,3 +44,7 @@ class VideoError(HexbugError):
 
 class SceneError(HexbugError):
     """A scene file has an unknown key, a wrong type or a non-physical value."""
+
+
+class CameraError(HexbugError):
+    """A camera file (``camera.json``) or a set of calibration images is missing, unreadable or inconsistent."""

@@ -14,6 +14,7 @@ __all__ = ["main", "COMMAND_MODULES"]
 #: The command modules, in the order ``hexbug --help`` lists them.
 COMMAND_MODULES = (
     "hexbug_tracking.commands.modes",
+    "hexbug_tracking.commands.calibrate",
     "hexbug_tracking.commands.track",
     "hexbug_tracking.commands.analyze",
     "modelfit.commands.simulate",

@@ -44,6 +44,16 @@ def add_arguments(p) -> None:
     p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="FRAMES",
                    help=f"frames per chunk of saved work (default {DEFAULT_CHUNK})")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from OUTPUT.partial/")
+    p.add_argument("--camera", type=str, default=None, metavar="CAMERA.json",
+                   help="the camera's lens model (hexbug calibrate), or 'none' for a distortion-free lens: adds the "
+                        "floor coordinates x_floor, y_floor, theta_floor (a tilted camera's positions on the floor "
+                        "plane, fitted to the rest lattice; docs/architecture.md 'Camera geometry')")
+    p.add_argument("--reference-frame", type=int, default=None, metavar="N",
+                   help="with --camera: fit the floor plane to frame N, the ladder filmed at rest (default: the "
+                        "nodes' median positions, right when the ladder moves about its rest shape)")
+    p.add_argument("--spacing-cm", type=float, default=None, metavar="CM",
+                   help="with --camera: the rest lattice spacing in cm; floor coordinates in cm instead of lattice "
+                        "spacings")
     p.add_argument("--annotate", type=Path, default=None, metavar="OUT",
                    help="also draw rings, polarity arrows and trajectories: OUT.mp4/.avi or a folder of PNGs")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
@@ -59,6 +69,7 @@ def main(args) -> None:
     from ..track import track_video
 
     tracks_format(args.output)  # an unknown output extension fails before any work
+    floor = _floor_step(args)  # so does a bad camera file
     partial = args.output.with_name(args.output.name + ".partial")
     if not args.resume and partial.exists():
         shutil.rmtree(partial)
@@ -70,10 +81,11 @@ def main(args) -> None:
     except TruncatedVideoError as exc:
         if exc.partial is None:
             raise
-        write_tracks(exc.partial, args.output)
+        write_tracks(floor(exc.partial), args.output)
         shutil.rmtree(partial, ignore_errors=True)
         raise VideoError(f"{exc}; the tracks of the {exc.frames_read - args.first} readable frames were written to "
                          f"{args.output}") from None
+    table = floor(table)
     write_tracks(table, args.output)
     if args.annotate is not None:
         annotate_video(args.video, table, args.annotate, progress=not args.quiet)
@@ -85,4 +97,29 @@ def main(args) -> None:
               f"min {s['found_per_frame_min']}; {s['missing']} missing positions in {s['gaps']} gaps "
               f"(longest {s['longest_gap']} frames); rings: {'light' if rm['sign'] > 0 else 'dark'}, "
               f"radii {rm['r_in']:.2f}/{rm['r_out']:.2f} px, ladder at {s['lattice_angle_deg']:.2f} deg")
+        if args.camera is not None:
+            f = meta.camera.calibration["floor"]
+            print(f"floor coordinates in {'cm' if f['units'] == 'cm' else 'lattice spacings'}, plane fitted to the "
+                  f"{f['reference']} ({f['n_fitted']} nodes, {f['residual_px']:.3f} px rms), "
+                  f"{f['px_per_unit']:.2f} px per {'cm' if f['units'] == 'cm' else 'spacing'} at the frame centre")
         print(f"wrote {args.output}" + (f" and {args.annotate}" if args.annotate is not None else ""))
+
+
+def _floor_step(args):
+    """What turns the tracks into tracks with floor coordinates (``--camera``), or leaves them."""
+    from ..errors import ParameterError
+
+    if args.camera is None:
+        if args.reference_frame is not None or args.spacing_cm is not None:
+            raise ParameterError("--reference-frame and --spacing-cm set the floor coordinates of --camera; give "
+                                 "--camera camera.json (or --camera none for a distortion-free lens)")
+        return lambda table: table
+    from ..camera import read_camera
+    from ..floor import floor_coordinates
+    from ..io.video import open_source
+
+    camera = None if args.camera.strip().lower() == "none" else read_camera(args.camera)
+    with open_source(args.video, fps=args.fps) as src:
+        size = (src.shape[1], src.shape[0])
+    return lambda table: floor_coordinates(table, camera, reference_frame=args.reference_frame,
+                                           spacing_cm=args.spacing_cm, image_size=size)

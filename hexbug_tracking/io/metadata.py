@@ -32,8 +32,10 @@ __all__ = ["Metadata", "Structure", "Camera", "check_exposure", "SCHEMA_VERSION"
 
 #: Version of the metadata schema written by this software.
 SCHEMA_VERSION = 1
-#: Length units of ``x``, ``y``: pixels of a video (or a rendered simulation), or model lengths l_a.
-LENGTH_UNITS = ("px", "model")
+#: Length units of ``x``, ``y``: pixels of a video (or a rendered simulation), or model lengths l_a;
+#: a table's floor coordinates (:data:`~hexbug_tracking.io.tracks.FLOOR_COLUMNS`) are in lattice
+#: spacings or cm, which the arrays made from them say (:func:`~hexbug_tracking.arrays.tracks_to_arrays`).
+LENGTH_UNITS = ("px", "model", "lattice", "cm")
 #: Units of ``time``: seconds of a video, or model time gamma/k of a simulation.
 TIME_UNITS = ("s", "model")
 #: Producers whose records are the motion itself when their exposure is 0 (no codec, no pixels
@@ -195,8 +197,9 @@ class Metadata:
     structure : Structure
     fps : float
         Frames per unit of ``time`` (per second for a video, per gamma/k for a simulation).
-    units : {"px", "model"}
-        Length unit of ``x``, ``y`` (and of ``reference_positions``).
+    units : {"px", "model", "lattice", "cm"}
+        Length unit of ``x``, ``y`` (and of ``reference_positions``); ``"lattice"`` (spacings) and
+        ``"cm"`` are those of floor coordinates (the arrays of a table with ``x_floor``, ``y_floor``).
     time_unit : {"s", "model"}
         Unit of ``time``.
     source : str

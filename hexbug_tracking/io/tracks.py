@@ -4,8 +4,9 @@ One row per (frame, node) with columns ``frame`` (int), ``time`` (s, or model ti
 ``node`` (int, row-major ``row * L + col``), ``row``, ``col``, ``x``, ``y`` (pixels, image
 convention, or model lengths) and ``theta`` (polarity angle ``atan2(dy, dx)`` in the same frame,
 radians, wrapped to (-pi, pi]). A node not seen in a frame keeps its row with NaN ``x``, ``y``,
-``theta``. Optional per-row quality columns (:data:`QUALITY_COLUMNS`) and any other extra columns
-are kept.
+``theta``. Optional per-row quality columns (:data:`QUALITY_COLUMNS`), the optional floor
+coordinates of a tilted camera (:data:`FLOOR_COLUMNS`, :func:`hexbug_tracking.floor.floor_coordinates`)
+and any other extra columns are kept.
 
 A table is validated once, where it enters the suite: when it is read (:func:`read_tracks`), built
 from arrays (:func:`tracks_from_arrays`: the tracker, the simulator, the scene truth and the fit's
@@ -31,14 +32,19 @@ from ..errors import LatticeError, TracksFileError
 from .files import atomic_write
 from .metadata import Metadata, Structure
 
-__all__ = ["COLUMNS", "QUALITY_COLUMNS", "read_tracks", "write_tracks", "validate_tracks", "as_tracks",
-           "tracks_from_arrays", "tracks_metadata", "sampling_interval", "tracks_format", "sidecar_path", "wrap_angle"]
+__all__ = ["COLUMNS", "QUALITY_COLUMNS", "FLOOR_COLUMNS", "read_tracks", "write_tracks", "validate_tracks",
+           "as_tracks", "tracks_from_arrays", "tracks_metadata", "sampling_interval", "tracks_format", "sidecar_path",
+           "wrap_angle"]
 
 #: Required columns, in order.
 COLUMNS = ("frame", "time", "node", "row", "col", "x", "y", "theta")
 #: Optional per-row quality columns: localization error of the ring centre (px), of the polarity
 #: (rad), and the fraction of the ring edge the measurement used.
 QUALITY_COLUMNS = ("sigma_xy", "sigma_theta", "edge_fraction")
+#: Optional floor coordinates: the ring centre on the floor plane (units of the metadata's
+#: ``camera.calibration["floor"]["units"]``: lattice spacings or cm) and the polarity angle in that plane
+#: (radians, (-pi, pi]); when present, the analysis and the fit use them (:mod:`hexbug_tracking.arrays`).
+FLOOR_COLUMNS = ("x_floor", "y_floor", "theta_floor")
 _INT_COLUMNS = ("frame", "node", "row", "col")
 _FLOAT_COLUMNS = ("time", "x", "y", "theta")
 _PARQUET_KEY = b"hexbug"
@@ -282,7 +288,7 @@ def validate_tracks(table: pd.DataFrame, *, metadata: Metadata | None = None, st
         if not np.all(np.mod(values.to_numpy(float), 1) == 0):
             raise TracksFileError(f"{source}: column {col!r} must hold integers, found fractional values")
         out[col] = values.astype(np.int64)
-    for col in _FLOAT_COLUMNS + tuple(c for c in QUALITY_COLUMNS if c in out.columns):
+    for col in _FLOAT_COLUMNS + tuple(c for c in QUALITY_COLUMNS + FLOOR_COLUMNS if c in out.columns):
         values = pd.to_numeric(out[col], errors="coerce")
         if (values.isna() & out[col].notna()).any():
             raise TracksFileError(f"{source}: column {col!r} must be numeric, found text such as {out[col][values.isna() & out[col].notna()].iloc[0]!r}")

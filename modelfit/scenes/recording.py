@@ -20,14 +20,16 @@ import pandas as pd
 
 from hexbug_tracking.arrays import tracks_to_arrays
 from hexbug_tracking.errors import SceneError, VideoError
+from hexbug_tracking.floor import apply_homography
 from hexbug_tracking.io.files import atomic_write
 from hexbug_tracking.io.metadata import Camera, Metadata, Structure
-from hexbug_tracking.io.tracks import tracks_from_arrays, write_tracks
+from hexbug_tracking.io.tracks import tracks_from_arrays, wrap_angle, write_tracks
 from hexbug_tracking.lattice import Ladder
 from hexbug_tracking.progress import progress as progress_bar
 
 from ..model.exposure import exposure_sampling, exposure_windows
 from ..model.simulate import simulate_ladder
+from .camera import lattice_to_flat, scene_camera
 from .effects import MIN_EDGE_VISIBLE, ImagingChain, edge_visibility, visibility
 from .h264 import h264_crf, write_h264
 from .render import render_frame
@@ -164,6 +166,7 @@ class SceneVideo:
         cam = scene.camera
         self.mapping = camera_mapping(scene)
         self.style = render_style(scene)
+        self.view = scene_camera(cam, source=scene.source)  # None: the flat camera straight above
         w, h = cam["resolution"]
         self.frame_shape = (h, w, 3)
         self.chain = ImagingChain(scene.effects, shape=(h, w), fps=cam["fps"], n_frames=len(self.positions),
@@ -246,6 +249,8 @@ class SceneVideo:
         else:
             image = self._draw(self.positions[i], self.theta[i], drawn)
         self.chain.occlude(image, i, self.positions[i])
+        if self.view is not None:
+            image = self.view.warp(image)
         return self.chain.optics(image, i)
 
     def get_frame(self, i: int) -> np.ndarray:
@@ -261,18 +266,33 @@ class SceneVideo:
         tail-to-head angle; ``edge_visible`` is the fraction of the ring's outer edge in view and
         ``visible`` is False for a missing node or a ring hidden beyond half its edge, whose ``x``,
         ``y``, ``theta`` are still the true ones.
+
+        With a tilted or distorting camera (:mod:`modelfit.scenes.camera`) ``x``, ``y`` and
+        ``theta`` are the true centres and headings as the camera's frames show them (the flat ones
+        mapped through it), and the table gains their floor coordinates ``x_floor``, ``y_floor``
+        (lattice spacings of the rest lattice) and ``theta_floor``; ``reference_positions`` are the
+        rest positions in the frames, and ``camera.calibration`` holds the camera and the floor map.
         """
         t_ = len(self.positions)
         st, cam = self.scene.structure, self.scene.camera
         blur = [e for e in self.scene.effects if e["type"] == "motion_blur"]
-        meta = Metadata(structure=Structure(st["width"], st["length"], st["prestretch"]), fps=cam["fps"], units="px",
-                        time_unit="s", source=f"hexbug scene {self.scene.source}", producer="hexbug scene",
-                        camera=Camera(exposure=blur[0]["exposure"] if blur else 0.0, px_per_la=self.mapping.px_per_la),
-                        reference_positions=self.mapping.reference_px, parameters=resolve(self.scene))
         columns = {"visible": self.visible, "edge_visible": self.edge_visible}
         if self.chain.shake is not None:
             columns.update(shake_dx=self.chain.shake[:t_, 0], shake_dy=self.chain.shake[:t_, 1])
-        return tracks_from_arrays(self.positions, self.theta, meta, columns=columns)
+        positions, theta, reference, calibration = self.positions, self.theta, self.mapping.reference_px, None
+        if self.view is not None:
+            floor = self.view.floor_map(self.mapping)
+            q = apply_homography(np.linalg.inv(lattice_to_flat(self.mapping)), self.positions)
+            columns.update(x_floor=q[..., 0], y_floor=q[..., 1], theta_floor=wrap_angle(self.theta - self.mapping.rotation))
+            positions, theta = self.view.project(self.positions), self.view.project_angles(self.positions, self.theta)
+            reference = self.view.project(reference)
+            calibration = {"camera": self.view.camera.to_dict(), "floor": floor.to_dict()}
+        meta = Metadata(structure=Structure(st["width"], st["length"], st["prestretch"]), fps=cam["fps"], units="px",
+                        time_unit="s", source=f"hexbug scene {self.scene.source}", producer="hexbug scene",
+                        camera=Camera(exposure=blur[0]["exposure"] if blur else 0.0, px_per_la=self.mapping.px_per_la,
+                                      calibration=calibration),
+                        reference_positions=reference, parameters=resolve(self.scene))
+        return tracks_from_arrays(positions, theta, meta, columns=columns)
 
 
 def _scene(scene) -> Scene:

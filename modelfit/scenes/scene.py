@@ -15,6 +15,9 @@ Physical choices behind the defaults (the paper does not quote them):
 - ``[camera] model_time_per_second = 150``: model time units (gamma/k) per second of video.
   The NICA period is ~ 500 gamma/k at D ~ 1e-2, so the ladder swings every ~ 3 s, as in the movies.
 - ``[camera] px_per_cm = 10``: the 1.1 m long ladder fills a 1280 x 720 frame.
+- ``[camera] tilt_deg = 0``, ``distortion = [0, 0, 0, 0, 0]``: a camera straight above the floor
+  with a perfect lens (today's frames); a tilted, distorting camera (``tilt_deg``,
+  ``tilt_axis_deg``, ``focal_px``, ``distortion``) is described in :mod:`modelfit.scenes.camera`.
 
 The camera mapping (model units -> pixels): the reference lattice (spacing ``lattice_spacing_cm``)
 plus the displacements ``u * self_alignment_length_cm`` are centred on the ladder's middle, rotated
@@ -56,6 +59,7 @@ from hexbug_tracking.io.files import atomic_write
 from hexbug_tracking.io.schema import Key
 from hexbug_tracking.lattice import DEFAULT_PRESTRETCH, Ladder, normal_modes
 
+from .camera import CAMERA_KEYS, scene_camera
 from .effects import EFFECTS, REPEATABLE
 from .render import Style
 
@@ -96,6 +100,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "rotation_deg": Key(float, 0.0, -180, 180), "offset_px": Key("pair", [0.0, 0.0]),
         "container": Key(str, "mp4", choices=tuple(CODECS)), "codec": Key(str, None),
         "quality": Key(int, 95, 1, 100), "seed": Key(int, 0, 0, 2 ** 63 - 1),
+        **CAMERA_KEYS,
     },
     "appearance": {
         "contrast": Key(str, "light_on_dark", choices=("light_on_dark", "dark_on_light")),
@@ -260,6 +265,8 @@ def _derive(source, r, effects):
                            "16..8192")
     w, h = int(w), int(h)
     cam["resolution"] = [w, h]
+    if cam["focal_px"] is None:
+        cam["focal_px"] = float(w)
     if cam["codec"] is None:
         cam["codec"] = CODECS[cam["container"]][0]
     if cam["codec"] not in CODECS[cam["container"]]:
@@ -293,6 +300,9 @@ def _derive(source, r, effects):
     # the reference lattice must fit in the frame
     mapping = camera_mapping(Scene(st, dyn, cam, app, effects, source))
     pts = np.vstack([mapping.reference_px, mapping.anchors_px])
+    view = scene_camera(cam, source=source)  # a lens that folds the frame is an error here
+    if view is not None:
+        pts = view.project(pts)
     margin = (app["ring_inner_radius_cm"] + app["ring_wall_cm"]) * cam["px_per_cm"]
     if (pts.min(axis=0) - margin < -0.5).any() or (pts[:, 0].max() + margin > w - 0.5) or \
             (pts[:, 1].max() + margin > h - 0.5):
