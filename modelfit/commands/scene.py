@@ -19,14 +19,19 @@ def add_arguments(p) -> None:
     p.add_argument("-o", "--output", type=Path, required=True, metavar="DIR", help="output folder")
     p.add_argument("--frames", type=int, default=None, metavar="N",
                    help="only the first N frames (a quick preview; the same frames as the full video)")
+    p.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="the network to simulate and draw (a network file, TOML/JSON), instead of the scene's "
+                        "[structure] network")
     p.add_argument("--preview", type=Path, default=None, metavar="PNG",
                    help="also write the middle frame, annotated with the true centres and polarities")
 
 
 def main(args) -> None:
     from ..scenes.recording import make_scene
+    from ..scenes.scene import load_scene
 
-    paths = make_scene(args.scene, args.output, frames=args.frames, preview=args.preview)
+    scene = load_scene(args.scene, network=args.network)
+    paths = make_scene(scene, args.output, frames=args.frames, preview=args.preview)
     for key in ("video", "truth", "scene", "trajectory", "preview"):
         if key in paths:
             print(f"wrote {paths[key]}")

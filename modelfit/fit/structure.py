@@ -279,6 +279,16 @@ def _jackknife_se(theta, stencil, lower):
     return np.sqrt((nb - 1) / nb * np.sum((jack - jack.mean(axis=0)) ** 2, axis=0))
 
 
+def _jackknife_step(crit, theta, grad, hess, lower):
+    """A deletion's Newton step from ``theta``, halved until its ``kappa M`` is positive definite."""
+    d = _bounded_newton(theta, grad, hess, lower)
+    for _ in range(20):
+        if sla.eigvalsh(crit.matrix(theta + d))[0] > 0:
+            return d
+        d = d / 2
+    return np.zeros_like(d)
+
+
 def _bounded_newton(theta, grad, hess, lower):
     """The minimum of the quadratic model ``g^T d + d^T H d / 2`` with ``theta + d >= lower`` (active set)."""
     p = len(theta)
@@ -430,8 +440,7 @@ def infer_structure(tracks, *, network: SpringNetwork | None = None, n_blocks: i
         raise TracksFileError("the structure fit ended next to the edge of the positive-definite set (an unstable "
                               "measured M): the structure cannot be measured from this record")
     grad, hess = stencil
-    jack = np.array([theta + _bounded_newton(theta, grad[b + 1], hess[b + 1], lower)
-                     for b in range(n_blocks)])
+    jack = np.array([theta + _jackknife_step(crit, theta, grad[b + 1], hess[b + 1], lower) for b in range(n_blocks)])
     g_best, oe_best, _ = crit.grams(theta)
     v0, sse_best, _, sff = oe_best.solve_sums(g_best.sum(0))
     diag.update({"criterion_evaluations": crit.calls, "sse_measured": sse_best, "sse_ideal": sse_ideal,

@@ -24,7 +24,6 @@ from hexbug_tracking.floor import apply_homography
 from hexbug_tracking.io.files import atomic_write
 from hexbug_tracking.io.metadata import Camera, Metadata, Structure
 from hexbug_tracking.io.tracks import tracks_from_arrays, wrap_angle, write_tracks
-from hexbug_tracking.lattice import Ladder
 from hexbug_tracking.progress import progress as progress_bar
 
 from ..model.exposure import exposure_sampling, exposure_windows
@@ -33,7 +32,7 @@ from .camera import lattice_to_flat, scene_camera
 from .effects import MIN_EDGE_VISIBLE, ImagingChain, edge_visibility, visibility
 from .h264 import h264_crf, write_h264
 from .render import render_frame
-from .scene import Scene, camera_mapping, load_scene, render_style, resolve, write_resolved
+from .scene import Scene, camera_mapping, load_scene, render_style, resolve, scene_network, write_resolved
 
 __all__ = ["SceneMotion", "simulate_scene", "SceneVideo", "make_scene", "render_tracks", "write_video",
            "annotate"]
@@ -89,7 +88,7 @@ def simulate_scene(scene: Scene, *, frames: int | None = None) -> SceneMotion:
     st, dyn = scene.structure, scene.dynamics
     # lengths in l_a: the spacing matters only to the geometric (nonlinear) springs
     spacing_la = scene.camera["lattice_spacing_cm"] / st["self_alignment_length_cm"]
-    network = Ladder(st["width"], st["length"], st["prestretch"], spacing=spacing_la)
+    network = scene_network(scene, spacing=spacing_la)
     if frames is not None and frames < 1:
         raise SceneError(f"{scene.source}: the number of frames (--frames) must be >= 1, got {frames}")
     n_frames = scene.n_frames if frames is None else min(int(frames), scene.n_frames)
@@ -179,7 +178,7 @@ class SceneVideo:
                                             ring_outer_px=self.style.ring_outer_px)
         self.visible = self.edge_visible >= MIN_EDGE_VISIBLE
         st = scene.structure
-        self.bonds = Ladder(st["width"], st["length"], st["prestretch"]).bonds
+        self.bonds = scene_network(scene).bonds
         self._canvas = np.empty((h, w, 3), np.float32)
         self._acc = None
 
@@ -287,7 +286,7 @@ class SceneVideo:
             positions, theta = self.view.project(self.positions), self.view.project_angles(self.positions, self.theta)
             reference = self.view.project(reference)
             calibration = {"camera": self.view.camera.to_dict(), "floor": floor.to_dict()}
-        meta = Metadata(structure=Structure(st["width"], st["length"], st["prestretch"]), fps=cam["fps"], units="px",
+        meta = Metadata(structure=Structure.from_network(scene_network(self.scene)), fps=cam["fps"], units="px",
                         time_unit="s", source=f"hexbug scene {self.scene.source}", producer="hexbug scene",
                         camera=Camera(exposure=blur[0]["exposure"] if blur else 0.0, px_per_la=self.mapping.px_per_la,
                                       calibration=calibration),

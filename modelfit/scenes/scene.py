@@ -10,6 +10,13 @@ Physical choices behind the defaults (the paper does not quote them):
 
 - ``[structure] self_alignment_length_cm = 1.0``: l_a in cm. With Pi / omega_1^2 ~ 4 the middle
   nodes swing by ~ 3-5 l_a, i.e. a few cm, as in the experiment's movies.
+- ``[structure] network = "ladder"``: the ideal W x L ladder of the paper; also ``"triangular"``
+  (a hexagonal patch with ``side`` nodes per edge, its rim clamped), ``"chain"``, or a network file
+  (:mod:`hexbug_tracking.io.network`, path relative to the scene file; ``hexbug scene --network``).
+  ``bending`` (the springs' flexural rigidity, k l_eq^3), ``ring_radius`` (l_eq) and
+  ``rung_prestretch`` give the builders' real springs between rings (:mod:`hexbug_tracking.bending`);
+  W and L of a network that is not a ladder are derived (1 x N). The ground truth's metadata names
+  the network.
 - ``[camera] lattice_spacing_cm = 8.5``: ring centre to ring centre (rings of 5.6 cm outer
   diameter and a ~3 cm stretched spring between them).
 - ``[camera] model_time_per_second = 150``: model time units (gamma/k) per second of video.
@@ -54,17 +61,19 @@ from pathlib import Path
 
 import numpy as np
 
-from hexbug_tracking.errors import SceneError
+from hexbug_tracking.errors import HexbugError, SceneError
 from hexbug_tracking.io.files import atomic_write
 from hexbug_tracking.io.schema import Key
-from hexbug_tracking.lattice import DEFAULT_PRESTRETCH, Ladder, normal_modes
+from hexbug_tracking.io.network import read_network
+from hexbug_tracking.lattice import DEFAULT_PRESTRETCH, SpringNetwork, normal_modes
+from hexbug_tracking.networks import BUILDERS, build_network
 
 from .camera import CAMERA_KEYS, scene_camera
 from .effects import EFFECTS, REPEATABLE
 from .render import Style
 
 __all__ = ["SCHEMA", "Scene", "load_scene", "parse_scene", "resolve", "write_resolved", "CameraMapping",
-           "camera_mapping", "render_style", "CODECS"]
+           "camera_mapping", "render_style", "CODECS", "scene_network"]
 
 _COLOURS_LIGHT_ON_DARK = {"floor_colour": [32, 32, 32], "ring_colour": [235, 235, 235],
                           "spring_colour": [150, 150, 150], "wall_colour": [110, 110, 110],
@@ -84,6 +93,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "width": Key(int, 2, 1, 50), "length": Key(int, 12, 1, 500),
         "prestretch": Key(float, DEFAULT_PRESTRETCH, 1.0, 5.0),
         "self_alignment_length_cm": Key(float, 1.0, 0, 100, lo_open=True),
+        # optional: absent from a resolved scene unless given (the default is the ideal ladder)
+        "network": Key(str, None, doc="a builder (ladder, triangular, chain) or a network file (TOML/JSON, "
+                                        "relative to the scene file); default the ladder"),
+        "side": Key(int, None, 2, 30, doc="nodes per edge of a triangular patch (default 3)"),
+        "rung_prestretch": Key(float, None, 1.0, 5.0), "bending": Key(float, None, 0, 10),
+        "ring_radius": Key(float, None, 0, 0.49),
     },
     "dynamics": {
         "Pi": Key(float, None, 0, 100), "Pi_over_omega1_sq": Key(float, None, 0, 1e4),
@@ -241,15 +256,54 @@ def parse_scene(raw: dict, *, source: str = "<dict>") -> Scene:
                  effects, source)
 
 
+def _structure_network(source, st) -> SpringNetwork:
+    """The network a ``[structure]`` table names (spacing 1); fills in W and L of a network that is not a ladder."""
+    name = st.get("network") or "ladder"
+    if name in BUILDERS:
+        keys = {"ladder": ("width", "length", "prestretch", "rung_prestretch", "bending", "ring_radius"),
+                "triangular": ("side", "prestretch", "bending", "ring_radius"),
+                "chain": ("length", "prestretch", "bending", "ring_radius")}[name]
+        try:
+            network = build_network(name, **{k: st[k] for k in keys if st.get(k) is not None})
+        except HexbugError as exc:
+            raise _err(source, f"[structure] network = {name!r}: {exc}") from None
+    else:
+        path = Path(name)
+        if not path.is_absolute() and source not in ("<dict>", ""):
+            path = Path(source).parent / path
+        try:
+            network = read_network(path).scaled(1.0)
+        except HexbugError as exc:
+            raise _err(source, f"[structure] network = {name!r}: {exc}") from None
+        st["network"] = str(path.resolve())
+    st["width"], st["length"] = network.shape if network.shape is not None else (1, network.n_nodes)
+    st["prestretch"] = float(network.prestretch)
+    for key in [k for k, v in st.items() if v is None]:  # the optional keys nobody gave
+        del st[key]
+    return network
+
+
+def scene_network(scene: Scene, *, spacing: float = 1.0) -> SpringNetwork:
+    """The spring network of a scene's ``[structure]`` (builder or file), lattice spacing ``spacing``.
+
+    Examples
+    --------
+    >>> scene = parse_scene({"structure": {"network": "triangular", "side": 2}, "camera": {"resolution": [640, 480]}})
+    >>> scene_network(scene).n_nodes, scene.structure["width"], scene.structure["length"]
+    (7, 1, 7)
+    """
+    return _structure_network(scene.source, dict(scene.structure)).scaled(spacing)
+
+
 def _derive(source, r, effects):
     st, dyn, cam, app = r["structure"], r["dynamics"], r["camera"], r["appearance"]
-    # Pi: given directly, or as a multiple of omega_1^2 of the ladder
+    network = _structure_network(source, st)
+    # Pi: given directly, or as a multiple of omega_1^2 of the network
     if dyn["Pi"] is not None and dyn["Pi_over_omega1_sq"] is not None:
         raise _err(source, "[dynamics] give either Pi or Pi_over_omega1_sq, not both")
     if dyn["Pi"] is None:
         ratio = 4.17 if dyn["Pi_over_omega1_sq"] is None else dyn["Pi_over_omega1_sq"]
-        omega1_sq = float(normal_modes(Ladder(st["width"], st["length"], st["prestretch"]), k=1).omega2[0]) \
-            if st["prestretch"] > 1 else 0.0
+        omega1_sq = float(normal_modes(network, k=1).omega2[0]) if st["prestretch"] > 1 else 0.0
         dyn["Pi"] = ratio * omega1_sq
     del dyn["Pi_over_omega1_sq"]
     steps = cam["model_time_per_second"] / cam["fps"] / dyn["dt"]
@@ -285,7 +339,7 @@ def _derive(source, r, effects):
     if app["ring_wall_cm"] * cam["px_per_cm"] < 1.0:
         raise _err(source, f"[appearance] ring_wall_cm x [camera] px_per_cm = "
                            f"{app['ring_wall_cm'] * cam['px_per_cm']:.3g} px: the ring wall must be at least 1 px wide")
-    n = st["width"] * st["length"]
+    n = network.n_nodes
     seen = {}
     for e in effects:
         seen[e["type"]] = seen.get(e["type"], 0) + 1
@@ -298,7 +352,7 @@ def _derive(source, r, effects):
             raise _err(source, "[[effects]] (occlusion) needs node >= 0 or region = [x, y, width, height] "
                                "with width, height > 0 (pixels)")
     # the reference lattice must fit in the frame
-    mapping = camera_mapping(Scene(st, dyn, cam, app, effects, source))
+    mapping = camera_mapping(Scene(st, dyn, cam, app, effects, source), network=network)
     pts = np.vstack([mapping.reference_px, mapping.anchors_px])
     view = scene_camera(cam, source=source)  # a lens that folds the frame is an error here
     if view is not None:
@@ -310,8 +364,10 @@ def _derive(source, r, effects):
                            f"(now {cam['px_per_cm']}) or lattice_spacing_cm, or raise resolution")
 
 
-def load_scene(path: str | os.PathLike) -> Scene:
+def load_scene(path: str | os.PathLike, *, network: str | os.PathLike | None = None) -> Scene:
     """Read a scene file (TOML, or the JSON a previous run resolved) and resolve it.
+
+    ``network`` (a network file, ``hexbug scene --network``) replaces the ``[structure] network`` the file names.
 
     Raises
     ------
@@ -333,6 +389,10 @@ def load_scene(path: str | os.PathLike) -> Scene:
         raw = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise SceneError(f"{path}: not a valid scene file ({exc})") from None
+    if network is not None and isinstance(raw, dict):
+        raw.setdefault("structure", {})
+        if isinstance(raw["structure"], dict):
+            raw["structure"]["network"] = str(Path(network).resolve())
     return parse_scene(raw, source=str(path))
 
 
@@ -390,10 +450,11 @@ class CameraMapping:
         Rotation of the ladder in the image (radians).
     reference_px : (N, 2) float array
         Reference ring centres in pixels.
-    anchors_px : (2W, 2) float array
-        Clamped anchor points in pixels (left bar rows, then right bar rows).
-    bars_px : (2, 2, 2) float array
-        The two end bars as segments, pixels.
+    anchors_px : (A, 2) float array
+        Clamped anchor points in pixels (for a ladder: left bar rows, then right bar rows).
+    bars_px : (K, 2, 2) float array
+        Segments of the clamps, pixels: the two end bars of a ladder or a chain; a short post across
+        its spring at each anchor of another network.
     """
 
     px_per_la: float
@@ -416,18 +477,26 @@ class CameraMapping:
         return np.pi - np.mod(np.pi - a, 2 * np.pi)
 
 
-def camera_mapping(scene: Scene) -> CameraMapping:
-    """The camera mapping of a scene (see the module docstring)."""
+def camera_mapping(scene: Scene, *, network: SpringNetwork | None = None) -> CameraMapping:
+    """The camera mapping of a scene (see the module docstring); ``network`` is its network when already built."""
     st, cam, app = scene.structure, scene.camera, scene.appearance
     w_, l_ = st["width"], st["length"]
     sp = cam["lattice_spacing_cm"] * cam["px_per_cm"]
-    rows, cols = np.divmod(np.arange(w_ * l_), l_)
-    ref = np.column_stack([cols, rows]).astype(float)
-    anc = np.vstack([np.column_stack([np.full(w_, -1.0), np.arange(w_)]),
-                     np.column_stack([np.full(w_, float(l_)), np.arange(w_)])])
-    centre = np.array([(l_ - 1) / 2, (w_ - 1) / 2])
+    network = scene_network(scene) if network is None else network
+    ref, anc = network.positions, network.anchors          # lattice spacings (spacing 1)
+    centre = 0.5 * (ref.min(axis=0) + ref.max(axis=0))
     over = app["bar_overhang_cm"] / cam["lattice_spacing_cm"]
-    bars = np.array([[[-1.0, -over], [-1.0, w_ - 1 + over]], [[l_, -over], [l_, w_ - 1 + over]]])
+    if st.get("network", "ladder") in ("ladder", "chain"):
+        bars = np.array([[[-1.0, -over], [-1.0, w_ - 1 + over]], [[l_, -over], [l_, w_ - 1 + over]]])
+    else:  # a post across the spring at each clamped anchor
+        points = np.vstack([ref, anc])
+        posts = []
+        for a in range(len(anc)):
+            b = network.bonds[np.any(network.bonds == len(ref) + a, axis=1)][0]
+            d = points[b[0]] - points[b[1]]
+            e = np.array([-d[1], d[0]]) / np.linalg.norm(d)
+            posts.append([anc[a] - 0.25 * e, anc[a] + 0.25 * e])
+        bars = np.array(posts).reshape(-1, 2, 2)
     rot = math.radians(cam["rotation_deg"])
     c, s = math.cos(rot), math.sin(rot)
     img_c = np.array([(cam["resolution"][0] - 1) / 2, (cam["resolution"][1] - 1) / 2]) + np.array(cam["offset_px"])
