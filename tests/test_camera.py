@@ -1,6 +1,7 @@
 """Camera geometry (issue 15, point 4): the lens model and camera.json, ``hexbug calibrate``, floor
 coordinates of a tilted camera with barrel distortion (against exact scene truth), the ring-centre
-(ellipse-centre) bias, and scenes seen through a camera.
+(ellipse-centre) bias, scenes seen through a camera, and the first-frame search when the rings'
+apparent size varies across the frame.
 
 The tilted scene: 1280 x 720, camera tilted by 10 deg about an axis at 30 deg, barrel distortion
 k1 = -0.1 (a 53 deg lens), rings of 21 px outer radius, a ladder at rest in frame 0 that then
@@ -20,6 +21,7 @@ import pytest
 from hexbug_tracking.arrays import tracks_to_arrays
 from hexbug_tracking.calibration import calibrate_camera
 from hexbug_tracking.camera import CameraModel, distort_points, read_camera, undistort_points, write_camera
+from hexbug_tracking.detect.first_frame import find_rings
 from hexbug_tracking.errors import CameraError, ParameterError, SceneError
 from hexbug_tracking.floor import FloorMap, fit_floor_map, floor_coordinates, ring_centre_bias
 from hexbug_tracking.io.tracks import read_tracks, tracks_metadata, write_tracks
@@ -365,3 +367,24 @@ def test_scene_truth_is_the_flat_truth_through_the_camera(tilted):
 def test_bad_scene_camera_is_a_scene_error(camera, words):
     with pytest.raises(SceneError, match=words):
         _scene(camera)
+
+
+def test_first_frame_search_finds_every_ring_when_sizes_vary_by_20_percent():
+    """A wide lens (90 deg) tilted by 13 deg along the ladder: the near rings look 20 % larger than the
+    median ring, the far ones 17 % smaller; each is found, with its own radii."""
+    scene = parse_scene({"structure": {"width": 2, "length": 14}, "dynamics": {"duration": 5.0, "burn_in": 0.0},
+                         "camera": {"tilt_deg": 13.0, "tilt_axis_deg": 90.0, "focal_px": 640.0, "px_per_cm": 7.0},
+                         "appearance": {"ring_wall_cm": 0.35}}, source="test")
+    video, _ = scene_video(scene)
+    truth = video.truth()
+    t0 = truth[truth["frame"] == 0]
+    fmap = video.view.floor_map(video.mapping)
+    scale = np.sqrt(np.abs(np.linalg.det(fmap.jacobian(t0[["x_floor", "y_floor"]].to_numpy()))))
+    r_out = video.style.ring_outer_px / video.mapping.spacing_px * scale
+    assert r_out.max() / np.median(r_out) > 1.2 and np.median(r_out) / r_out.min() > 1.15
+    found = find_rings(video.get_frame(0), n_expected=28)
+    assert len(found) == 28
+    d = np.hypot(found["x"].to_numpy()[:, None] - t0["x"].to_numpy(), found["y"].to_numpy()[:, None] - t0["y"].to_numpy())
+    match = np.argmin(d, axis=1)
+    assert len(set(match)) == 28 and d.min(axis=1).max() < 0.5
+    np.testing.assert_allclose(found["r_out"].to_numpy(), r_out[match], rtol=0.03)

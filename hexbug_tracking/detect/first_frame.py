@@ -24,7 +24,7 @@ from .measure import measure_rings
 from .appearance import estimate_colors
 from .rings import RAY_STEP_PX, RingModel, to_gray
 
-__all__ = ["find_rings", "circle_kernels"]
+__all__ = ["find_rings", "circle_kernels", "SIZE_RANGE"]
 
 def circle_kernels(r: float):
     """Kernels that average the radial component of the gradient over a circle of radius ``r`` (pixels).
@@ -86,10 +86,12 @@ def _sample(gray32, x, y):
 
 
 def _radial_profiles(gray32, centres, radii, n_angles=64):
-    """Median grey level at each of ``radii`` about each of ``centres``: (N, len(radii)) array."""
+    """Median grey level at each of ``radii`` ((K,), or (N, K): each centre its own) about each of
+    ``centres``: (N, K) array."""
     a = np.linspace(0, 2 * np.pi, n_angles, endpoint=False)
-    x = centres[:, 0, None, None] + radii[None, None, :] * np.cos(a)[None, :, None]
-    y = centres[:, 1, None, None] + radii[None, None, :] * np.sin(a)[None, :, None]
+    radii = np.broadcast_to(radii, (len(centres), np.shape(radii)[-1]))
+    x = centres[:, 0, None, None] + radii[:, None, :] * np.cos(a)[None, :, None]
+    y = centres[:, 1, None, None] + radii[:, None, :] * np.sin(a)[None, :, None]
     return np.nanmedian(_sample(gray32, x, y), axis=1)
 
 
@@ -117,10 +119,14 @@ def _circle_fit(px, py, keep):
 def _coarse_centres(gray32, centres, r_guess, n_angles=64):
     """Centres (to ~0.5 px) of the circles through the outermost strong edge on rays from each of ``centres``.
 
-    Up to three passes, each casting rays from the last centre; a candidate whose fit fails or jumps
-    further than half a ring radius keeps the centre it had.
+    ``r_guess`` (a radius, or one per centre, pixels) sets where the rays look: 0.6 to 1.35 times it
+    (a candidate's scale may be its inner edge's, 10 % short of the outer one, and a step of the scale
+    scan, 9 %, off). Up to three passes, each casting rays from the last centre; a candidate whose fit
+    fails or jumps further than half a ring radius keeps the centre it had.
     """
-    radii = np.arange(0.6 * r_guess, 1.2 * r_guess, RAY_STEP_PX)
+    r_guess = np.broadcast_to(np.asarray(r_guess, float), (len(centres),))
+    rel = np.arange(0.6, 1.35, RAY_STEP_PX / float(np.median(r_guess)))
+    radii_all = r_guess[:, None] * rel[None, :]
     a = 2 * np.pi * np.arange(n_angles) / n_angles
     ca, sa = np.cos(a)[:, None], np.sin(a)[:, None]
     c = np.array(centres, float).reshape(-1, 2)
@@ -130,17 +136,18 @@ def _coarse_centres(gray32, centres, r_guess, n_angles=64):
         if not len(idx):
             break
         cx, cy = c[idx, 0, None, None], c[idx, 1, None, None]
+        radii = radii_all[idx][:, None, :]  # (n, 1, radii)
         P = _sample(gray32, cx + radii * ca, cy + radii * sa)  # (n, rays, radii)
         ok_ray = np.all(np.isfinite(P), axis=2)
         inside = ok_ray.sum(axis=1) >= 8  # fewer rays inside the frame: the candidate keeps its centre
         active[idx[~inside]] = False
-        idx, cx, cy, P, ok_ray = idx[inside], cx[inside], cy[inside], P[inside], ok_ray[inside]
+        idx, cx, cy, P, ok_ray, radii = idx[inside], cx[inside], cy[inside], P[inside], ok_ray[inside], radii[inside]
         if not len(idx):
             break
         dP = np.abs(np.diff(np.where(ok_ray[..., None], P, 0.0), axis=2))
         strong = dP > 0.5 * dP.max(axis=2, keepdims=True)
         j = dP.shape[2] - 1 - np.argmax(strong[..., ::-1], axis=2)
-        r_e = 0.5 * (radii[j] + radii[j + 1])
+        r_e = 0.5 * (np.take_along_axis(radii[:, 0], j, axis=1) + np.take_along_axis(radii[:, 0], j + 1, axis=1))
         px, py = cx[..., 0] + r_e * ca[:, 0], cy[..., 0] + r_e * sa[:, 0]
         keep = ok_ray.copy()
         for _ in range(3):  # fit, then drop the points off the circle (robustly), twice more
@@ -155,7 +162,7 @@ def _coarse_centres(gray32, centres, r_guess, n_angles=64):
             if not enough.any():
                 break
         shift = np.hypot(ncx - c[idx, 0], ncy - c[idx, 1])
-        moved = np.isfinite(shift) & (shift <= 0.5 * r_guess)
+        moved = np.isfinite(shift) & (shift <= 0.5 * r_guess[idx])
         c[idx[moved]] = np.column_stack([ncx, ncy])[moved]
         active[idx] = moved & (shift >= 0.3)
     return c
@@ -225,6 +232,54 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
 
 #: Lowest pyramid level of the first, fast scale scan (rings of outer radius >= 20 px are seen there).
 _FAST_MIN_LEVEL = 2
+#: Rings of one video may look up to this many times smaller or larger than the typical one (a
+#: camera tilted by ~20 deg sees +-20 % across the frame); each is measured with its own radii.
+SIZE_RANGE = 1.33
+
+
+def _one_per_place(xy: np.ndarray, strength: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Indices of the points kept when, strongest first, a point closer than the larger of the two
+    ``reach`` to a kept one is dropped (one ring per place)."""
+    from scipy.spatial import cKDTree
+
+    order = np.argsort(-strength, kind="stable")
+    if not len(order):
+        return order
+    tree = cKDTree(xy)
+    dropped = np.zeros(len(xy), bool)
+    kept = []
+    for i in order:
+        if dropped[i]:
+            continue
+        kept.append(i)
+        near = np.asarray(tree.query_ball_point(xy[i], float(reach.max())), dtype=int)
+        near = near[np.hypot(*(xy[near] - xy[i]).T) < np.maximum(reach[near], reach[i])]
+        dropped[near] = True
+    return np.asarray(kept, dtype=int)
+
+
+def _half_radii(profiles: np.ndarray, radii: np.ndarray):
+    """Where each (sign-corrected) radial profile, sampled at its row of ``radii``, crosses half its
+    peak outside and inside it: ``(r_in, r_out)`` arrays, linearly interpolated; NaN without a crossing."""
+    n, k = profiles.shape
+    rows = np.arange(n)
+    kp = np.argmax(profiles, axis=1)
+    half = profiles[rows, kp] / 2
+    idx = np.arange(k)[None, :]
+    below = profiles < half[:, None]
+    after = below & (idx > kp[:, None])
+    before = below & (idx < kp[:, None])
+    jo = np.argmax(after, axis=1)  # first sample below half outside the peak
+    ji = k - 1 - np.argmax(before[:, ::-1], axis=1)  # last one inside it
+    out = np.full((n, 2), np.nan)
+    for col, j, other, ok in ((1, jo, np.maximum(jo - 1, 0), after.any(axis=1)),
+                              (0, ji, np.minimum(ji + 1, k - 1), before.any(axis=1))):
+        pj, po = profiles[rows, j], profiles[rows, other]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            frac = np.clip((po - half) / (po - pj), 0.0, 1.0)
+        r = radii[rows, other] + frac * (radii[rows, j] - radii[rows, other])
+        out[:, col] = np.where(ok, r, np.nan)
+    return out[:, 0], out[:, 1]
 
 
 class _ScaleScan:
@@ -273,53 +328,58 @@ def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, co
         if s[2] >= 0.6 * best and all(s[2] >= v for v in nb):
             good.append(s)
     level, r, score, peaks = max(good, key=lambda s: s[1] * 2 ** s[0])
-    f = 2 ** level
-    strong = peaks[peaks[:, 2] >= 0.3 * score]
-    centres = strong[:, :2] * f + (f - 1) / 2.0 + np.asarray(offset, float)
-    r_guess = r * f
+    r_best = r * 2 ** level
+    # Candidates at every scanned scale a ring of this video may have (a tilted camera sees the far
+    # rings smaller), one per place: the strongest response there, with its own scale.
+    cand = []
+    for lv, rr, _, pk in results:
+        f = 2 ** lv
+        if abs(math.log(rr * f / r_best)) <= math.log(SIZE_RANGE):
+            sel = pk[pk[:, 2] >= 0.3 * score]
+            cand.append(np.column_stack([sel[:, :2] * f + (f - 1) / 2.0, sel[:, 2], np.full(len(sel), rr * f)]))
+    cand = np.vstack(cand)
+    cand = cand[_one_per_place(cand[:, :2], cand[:, 2], 0.5 * cand[:, 3])]
+    if not len(cand):
+        raise VideoError(f"{source}: no ring found (no circular edge stands out)")
+    centres, scores, r_guess = cand[:, :2] + np.asarray(offset, float), cand[:, 2], cand[:, 3]
     # Coarse centres from the outermost strong edge on each ray, then contrast and radii from the
-    # median radial profile about them.
+    # median radial profile about each (radii in units of its own scale).
     centres = _coarse_centres(gray_full, centres, r_guess)
-    radii = np.arange(0.4 * r_guess, 1.5 * r_guess, RAY_STEP_PX)
+    rel = np.arange(0.4, 1.5, RAY_STEP_PX / r_best)
     floor = float(np.median(gray[::4, ::4]))  # (a 1/16 sample: the same level, 16 times faster)
-    profiles = _radial_profiles(gray_full, centres, radii) - floor
+    profiles = _radial_profiles(gray_full, centres, r_guess[:, None] * rel) - floor
     # the ring model comes from the strongest candidates (as many as there are rings, if known)
-    main = np.zeros(len(strong), bool)
-    main[:n_expected if n_expected else max(1, int((strong[:, 2] >= 0.7 * score).sum()))] = True
+    main = np.zeros(len(scores), bool)
+    main[:n_expected if n_expected else max(1, int((scores >= 0.7 * score).sum()))] = True
     if contrast == "auto":
         sign = 1 if np.median(profiles[main].max(axis=1) + profiles[main].min(axis=1)) > 0 else -1
     else:
         sign = 1 if contrast == "light" else -1
-    prof = np.median(sign * profiles[main], axis=0)
-    k_peak = int(np.argmax(prof))
-    peak = float(prof[k_peak])
+    peak = float(np.median(sign * profiles[main], axis=0).max())
     if not peak > 0:
         raise VideoError(f"{source}: no {'light' if sign > 0 else 'dark'} ring found; check --contrast")
-    half = peak / 2
-    out_idx = k_peak + int(np.argmax(prof[k_peak:] < half)) if np.any(prof[k_peak:] < half) else len(prof) - 1
-    in_idx = int(np.nonzero(prof[:k_peak] < half)[0][-1]) if np.any(prof[:k_peak] < half) else 0
-    r_out = radii[out_idx - 1] + (prof[out_idx - 1] - half) / (prof[out_idx - 1] - prof[out_idx]) * RAY_STEP_PX
-    r_in = radii[in_idx] + (half - prof[in_idx]) / (prof[in_idx + 1] - prof[in_idx]) * RAY_STEP_PX
-    model = RingModel(r_in=float(r_in), r_out=float(r_out), sign=sign, contrast=peak, floor=floor)
-    # Keep candidates that look like rings of that size; refine them (several passes: the first
-    # guess may be a pixel or two off).
-    keep = (sign * profiles).max(axis=1) > 0.3 * peak
-    centres = centres[keep]
-    scores = strong[keep, 2]
-    coarse = measure_rings(gray_full, None, centres, replace(model, search_px=max(2.0 ** level, 0.25 * r_in)),
-                           iterations=2, engine="auto", polarity=False)
-    centres = np.where(coarse["ok"][:, None], np.column_stack([coarse["x"], coarse["y"]]), centres)
-    res = measure_rings(gray_full, None, centres, model, iterations=3, engine="auto", polarity=False)
+    # each ring's own radii: where its profile crosses half its peak, outside and inside the peak
+    r_in, r_out = _half_radii(sign * profiles, r_guess[:, None] * rel)
+    if not (np.isfinite(r_in[main]) & np.isfinite(r_out[main])).any():
+        raise VideoError(f"{source}: no {'light' if sign > 0 else 'dark'} ring wall found; check --contrast")
+    model = RingModel(r_in=float(np.nanmedian(r_in[main])), r_out=float(np.nanmedian(r_out[main])), sign=sign,
+                      contrast=peak, floor=floor)
+    # Keep candidates that look like rings; refine them with their own radii (several passes: the
+    # first guess may be a pixel or two off), the second time with the radii the first one fitted.
+    keep = ((sign * profiles).max(axis=1) > 0.3 * peak) & np.isfinite(r_in) & np.isfinite(r_out)
+    centres, scores, radii = centres[keep], scores[keep], np.column_stack([r_in, r_out])[keep]
+    coarse = measure_rings(gray_full, None, centres, replace(model, search_px=max(2.0 ** level, 0.25 * model.r_in)),
+                           radii=radii, iterations=2, engine="auto", polarity=False)
+    fitted = coarse["ok"][:, None]
+    centres = np.where(fitted, np.column_stack([coarse["x"], coarse["y"]]), centres)
+    radii = np.where(fitted, np.column_stack([coarse["r_in"], coarse["r_out"]]), radii)
+    res = measure_rings(gray_full, None, centres, model, radii=radii, iterations=3, engine="auto", polarity=False)
     ok = res["ok"]
     df = pd.DataFrame({"x": res["x"][ok], "y": res["y"][ok], "score": scores[ok], "r_in": res["r_in"][ok],
                        "r_out": res["r_out"][ok], "contrast": res["contrast"][ok]})
     # Rings are disjoint: drop duplicates closer than a ring diameter (keep the stronger).
-    xy = df[["x", "y"]].to_numpy(float)
-    keep_idx = []
-    for i in np.argsort(-df["score"].to_numpy()):
-        if all(math.hypot(*(xy[i] - xy[j])) > 1.5 * model.r_out for j in keep_idx):
-            keep_idx.append(i)
-    df = df.iloc[sorted(keep_idx)].reset_index(drop=True)
+    df = df.iloc[np.sort(_one_per_place(df[["x", "y"]].to_numpy(float), df["score"].to_numpy(),
+                                        1.5 * df["r_out"].to_numpy()))].reset_index(drop=True)
     if len(df):
         model = replace(model, r_in=float(df["r_in"].median()), r_out=float(df["r_out"].median()),
                         contrast=float(df["contrast"].median()))
