@@ -131,12 +131,15 @@ def speed(quick: bool = False, repeats: int = 3) -> pd.DataFrame:
     vectors LLVM uses here (2 FMA units x 4 doubles x 2 flops per cycle), plus one normal drawn alone
     (``normal_draw_ns``). The 1-minute load average before and after each case is recorded.
     """
-    cases = [  # name, W, L, replicas, numba steps, numpy steps, numpy replicas measured
+    # name, W, L, replicas, numba steps, numpy steps, numpy replicas measured; enough numba steps that the
+    # set-up of a call (dynamical matrix, its extreme eigenvalues, seeding: ~60 ms for W10xL60) stays
+    # below ~5 % of the full runs' time (not in the quick ones)
+    cases = [
         ("W2xL12 single", 2, 12, None, 200_000 if quick else 2_000_000, 5_000 if quick else 20_000, None),
-        ("W5xL30 single", 5, 30, None, 20_000 if quick else 200_000, 500 if quick else 2_000, None),
-        ("W10xL60 single", 10, 60, None, 5_000 if quick else 50_000, 100 if quick else 500, None),
-        ("W2xL12 256 replicas", 2, 12, 256, 1_000 if quick else 10_000, 500 if quick else 2_000, 4),
-        ("W10xL60 16 replicas", 10, 60, 16, 300 if quick else 3_000, 50 if quick else 200, 1),
+        ("W5xL30 single", 5, 30, None, 20_000 if quick else 500_000, 500 if quick else 2_000, None),
+        ("W10xL60 single", 10, 60, None, 5_000 if quick else 200_000, 100 if quick else 500, None),
+        ("W2xL12 256 replicas", 2, 12, 256, 1_000 if quick else 20_000, 500 if quick else 2_000, 4),
+        ("W10xL60 16 replicas", 10, 60, 16, 1_000 if quick else 20_000, 50 if quick else 200, 1),
     ]
     draw = normal_draw_ns()
     peak_flops_per_ns = 16.0 * _clock_ghz()
