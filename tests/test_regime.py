@@ -18,6 +18,7 @@ from hexbug_tracking.regime import MIN_DWELLS, REGULAR_CV, classify_regime, dwel
 from hexbug_tracking.spectrum import find_hump, find_peak, welch_psd
 from modelfit.cli import main
 from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
+from modelfit.sweeps.report_ladder import ou_false_peaks
 
 LADDER = Ladder(2, 12)
 OMEGA2 = float(normal_modes(LADDER, k=1).omega2[0])
@@ -134,40 +135,18 @@ def test_simulated_stochastic_reversals_at_low_noise():
     assert r.dwell.cv > 0.7 and r.summary["n_dwell_times"] >= 20
 
 
-def _ou(tau, n, seed):
-    rng = np.random.default_rng(seed)
-    a = np.exp(-1.0 / tau)
-    z = rng.standard_normal(n) * np.sqrt(1 - a * a)
-    x = np.empty(n)
-    x[0] = rng.standard_normal()
-    for i in range(1, n):
-        x[i] = a * x[i - 1] + z[i]
-    return x / np.sqrt(48)
-
-
-def false_peak_rates(n_seeds):
-    """Disordered records with no spectral peak in truth: Ornstein-Uhlenbeck noise (correlation
-    20-200 samples, 4096 samples, at the random level of N = 24). Returns the fraction with a
-    spectral peak, the fraction given an ordered regime, and the fraction "undetermined"."""
-    peaks = ordered = undetermined = 0
-    for seed in range(n_seeds):
-        r = classify_regime(_ou([20, 50, 100, 200][seed % 4], 4096, seed), fs=1.0, n_nodes=24)
-        peaks += bool(r.peak)
-        ordered += r.regime not in ("disordered", "undetermined")
-        undetermined += r.regime == "undetermined"  # only at 200 samples: ~10 independent samples
-    return peaks / n_seeds, ordered / n_seeds, undetermined / n_seeds
-
-
 def test_false_peak_rate_on_disordered_records():
-    peaks, ordered, undetermined = false_peak_rates(200)
-    assert peaks < 0.03 and ordered == 0 and undetermined < 0.1
+    """Disordered records with no spectral peak in truth (Ornstein-Uhlenbeck noise, correlation
+    20-200 samples, 4096 samples, at the random level of N = 24): few peaks, no ordered label."""
+    rates = ou_false_peaks(200)
+    assert rates["peak_rate"] < 0.03 and rates["ordered_rate"] == 0 and rates["undetermined_rate"] < 0.1
 
 
 @pytest.mark.slow
 def test_false_peak_rate_on_disordered_records_many_seeds():
-    """The numbers quoted in reports/paper/REPORT.md: a false peak in under 2 % of 2000 records."""
-    peaks, ordered, undetermined = false_peak_rates(2000)
-    assert peaks < 0.02 and ordered < 0.005 and undetermined < 0.1
+    """The number quoted in reports/paper/REPORT.md: a false peak in under 2 % of 2000 records."""
+    rates = ou_false_peaks(2000)
+    assert rates["peak_rate"] < 0.02 and rates["ordered_rate"] < 0.005 and rates["undetermined_rate"] < 0.1
 
 
 # ----------------------------------------------------------------------------- the hump

@@ -46,7 +46,6 @@ class Section:
     title: str
     body: str
     claims: list[Claim] = field(default_factory=list)
-    cpu_s: float = 0.0  # analysis done while drawing (besides the sweeps' tasks)
 
 
 def fmt(v, digits=3) -> str:

@@ -8,14 +8,13 @@ the Markdown text and the rows of the summary table.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 from scipy.stats import t as t_dist
 
 from hexbug_tracking.lattice import Ladder, normal_modes
 from hexbug_tracking.observables import polarizations
 from hexbug_tracking.regime import classify_regime
+from hexbug_tracking.spectrum import PEAK_MIN_PROMINENCE
 
 from ..model import fixed_points, theory
 from ..model.rail import coarse_mode_limit_cycle
@@ -382,12 +381,14 @@ def section_fig3(res, outdir) -> Section:
                             f"{w:.2g} (D = {d:g})" for d, w, _ in widths), fmt(w_err, 2),
                         "reproduced" if w_slope - 2 * w_err > 0 else ("differs" if w_slope + 2 * w_err < 0 else "partly"),
                         "weighted power law of the logistic width of rms M_perp(Pi) (omega_1^2) vs D"))
-    low = noise_rows[0]
-    claims.append(Claim("fig:simulation_hopf b", "low noise: the peak absorbed by stochastic reversals",
-                        "D = 1e-5, 1e-4: no peak", "; ".join(f"D = {r['D']:g}: {r['regimes']} (CV {r['dwell CV']:.2f})"
-                                                             for r in noise_rows[:2]), "--",
-                        "reproduced" if "stochastic-reversals" in low["regimes"] else "partly",
-                        "the regime classifier on Pi = 2 omega_1^2; CV = 1 is memoryless, < 0.5 oscillation"))
+    absorbed = all(r["peak prominence"] < PEAK_MIN_PROMINENCE for r in noise_rows[:2])
+    peaked = any(r["peak prominence"] >= PEAK_MIN_PROMINENCE for r in noise_rows[2:])
+    claims.append(Claim("fig:simulation_hopf b", "Pi = 2 omega_1^2: the peak absorbed at low noise, present at "
+                        "intermediate noise", "no peak at D = 1e-5, 1e-4", "peak prominence " + ", ".join(
+                            f"{r['peak prominence']:.2g} (D = {r['D']:g})" for r in noise_rows), "--",
+                        "reproduced" if absorbed and peaked else "partly",
+                        f"find_peak needs {PEAK_MIN_PROMINENCE:g}x; regimes: " + "; ".join(
+                            f"{r['D']:g}: {r['regimes']}" for r in noise_rows)))
     claims.append(Claim("fig:simulation_hopf e", "transition width vs N", "sharper with N",
                         f"width ~ N^{fmt(slope, 2)}", fmt(slope_err, 2),
                         "reproduced" if np.isfinite(slope) and slope + 2 * slope_err < 0 else
@@ -486,6 +487,7 @@ def section_phase(res, outdir) -> Section:
     real = np.array([bool(np.all(theory.eigenvalues(p, d, omega1_sq=omega2).imag == 0)) for p, d in zip(t["Pi"], t["D"])])
     calm = t[(t["regime"] == "disordered") & (t["D"] > 0) & real]
     false_rate = float(np.isfinite(calm["regime_peak_frequency"]).mean()) if len(calm) else float("nan")
+    ou = ou_false_peaks(2000)
     osc_above = float((above["regime"] == "oscillating").mean()) if len(above) else float("nan")
     ordered_below = float(below["regime"].isin(["oscillating"]).mean()) if len(below) else float("nan")
     claims = [Claim("phase diagram (Secs. II C, IV)", "NICA above Pi_c = 2 (omega_1^2 + D), none below",
@@ -494,22 +496,32 @@ def section_phase(res, outdir) -> Section:
                     "reproduced" if osc_above > 0.7 and ordered_below < 0.1 else "partly",
                     "at low noise the points above Pi_c reverse stochastically (memoryless dwell times) or are too "
                     "slow for the run; the diagram shows where"),
-              Claim("hexbug analyze regime classifier", "false spectral peaks on disordered ladders",
-                    "-- (issue: < 2 %)", f"{false_rate:.1%} of {len(calm)} disordered points", "--",
-                    "reproduced" if false_rate < 0.02 else "differs",
-                    "points labelled disordered whose coarse-grained eigenvalues are real (no resonance in truth)")]
+              Claim("hexbug analyze regime classifier (issue 16)", "false spectral peaks on disordered records",
+                    "under 2 %", f"{ou['peak_rate']:.2%} of {ou['n_records']} Ornstein-Uhlenbeck records; "
+                    f"{false_rate:.0%} of the {len(calm)} disordered ladders above", "--",
+                    "reproduced" if ou["peak_rate"] < 0.02 and not false_rate > 0.02 else "differs",
+                    f"an ordered regime given to {ou['ordered_rate']:.2%} of the records, 'undetermined' to "
+                    f"{ou['undetermined_rate']:.1%} (about 10 independent samples); the ladders: disordered points "
+                    "whose coarse-grained eigenvalues are real (no resonance in truth)")]
     body = ("![phase diagram](phase_diagram.png)\n\n"
             f"One run per point ({int(t['n_samples'].iloc[0])} samples; regimes: "
             f"{', '.join(f'{k} {v}' for k, v in sorted(counts.items()))}). Each cell below is the first "
             "four letters of the regime (`diso`rdered, `froz`en-polarized, `stoc`hastic reversals, `osci`llating, "
-            "`unde`termined):\n\n" + md_table(table_rows) + "\n")
+            "`unde`termined):\n\n" + md_table(table_rows) + "\n\n"
+            "**False peaks of the classifier** on disordered records with no peak in truth: "
+            f"{ou['n_records']} Ornstein-Uhlenbeck series of 4096 samples (correlation 20-200 samples) at the "
+            f"random level of N = 24: a spectral peak in {ou['peak_rate']:.2%}, an ordered regime in "
+            f"{ou['ordered_rate']:.2%}, undetermined {ou['undetermined_rate']:.1%} "
+            "(`report_ladder.ou_false_peaks`, also `tests/test_regime.py`); among the disordered ladders of the "
+            f"diagram whose coarse-grained eigenvalues are real, {false_rate:.0%} of {len(calm)} show a peak. "
+            "Near Pi_c the disordered ladder has a true spectral peak (damped noise-driven oscillations: the "
+            "eigenvalues of eq:eigenvalue_problem are complex there), which is not a false one.\n")
     return Section("Phase diagram in (Pi, D) (own sweep)", body, claims)
 
 
 # ----------------------------------------------------------------------------- fixed points
 def section_fixed_points(res, outdir) -> Section:
     """The noise-free fixed points: Pi_c^min = omega_min^2 for the 2^N orthogonal states."""
-    t0 = time.process_time()
     ladder = Ladder(2, 12)
     survey = fixed_points.survey_fixed_points(ladder, n_random=4000, seed=1)
     small = {f"{w} x {length}": fixed_points.survey_fixed_points(Ladder(w, length), n_random=500, seed=2)
@@ -591,7 +603,7 @@ def section_fixed_points(res, outdir) -> Section:
             f"{np.median(survey.random_thresholds) / w1:.2f} omega_1^2: for random orientations <P> = I/2, which "
             "is the factor 2 of the coarse-grained threshold 2 (omega_1^2 + D).\n\n" + md_table(small_rows) + "\n\n"
             + md_table(growth_rows) + "\n")
-    return Section("Noise-free fixed points of the ladder (Sec. III A)", body, claims, cpu_s=time.process_time() - t0)
+    return Section("Noise-free fixed points of the ladder (Sec. III A)", body, claims)
 
 
 # ----------------------------------------------------------------------------- hysteresis

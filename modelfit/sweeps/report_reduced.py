@@ -7,8 +7,6 @@ and returns a :class:`~modelfit.sweeps.report_common.Section`.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
@@ -336,7 +334,6 @@ def linearized_eigenvalues(pi, noise, *, omega1_sq=1.0, amplitude=1e-9, n_sample
 
 def section_fig6(res, outdir) -> Section:
     """``fig:CG_NICA``: limit cycles, amplitude and frequency vs distance, eigenvalues vs Pi."""
-    t0 = time.process_time()
     cg = res["fig6_cg"]
     t = cg.table[cg.table["status"] == "ok"]
     fig, axes = figure(2, 3, (16, 8.5))
@@ -449,8 +446,7 @@ def section_fig6(res, outdir) -> Section:
             f"(c): the largest deviation between the measured and the analytic eigenvalues over Pi = 0 ... 4 is "
             f"{ev_err:.1e}; the measured real part crosses zero at Pi = {pi_cross:.6g} (2 (1 + D) = {pic:g}), "
             f"where |Im lambda| = {im_cross:.5g} (sqrt(D) = {np.sqrt(d_ev):.5g}).\n")
-    return Section("Fig. 6 -- coarse-grained Hopf bifurcation (fig:CG_NICA)", body, claims,
-                   cpu_s=time.process_time() - t0)
+    return Section("Fig. 6 -- coarse-grained Hopf bifurcation (fig:CG_NICA)", body, claims)
 
 
 def _exponent_with_correction(x, y) -> tuple[float, float]:
