@@ -330,7 +330,7 @@ def _concentric_fit(outer, inner, start) -> np.ndarray:
         step = np.linalg.solve(jt @ jac, -(jt @ res[..., None]))
         c = c + step[:, :2, 0]
         radius = radius + step[:, 2:, 0]
-        if np.abs(step[:, :2]).max() < 1e-12:
+        if np.abs(step[:, :2]).max() < 1e-10:
             break
     return c
 
@@ -534,14 +534,14 @@ def floor_coordinates(table: pd.DataFrame, camera: CameraModel | None = None, *,
     n_angles = int((meta.parameters or {}).get("n_angles") or 96)
     radii = None
     if correct_centres and ring.get("r_in") and ring.get("r_out"):
-        lo, hi = rest.min(axis=0) - spacing, rest.max(axis=0) + spacing  # where rings can be
+        # the bias from the first homography: refitting moves it by a fraction of the bias itself,
+        # which changes the bias by ~1e-4 of itself
+        radii = _floor_radii(fmap, ref_px, ring)
+        bias = _BiasGrid(fmap, radii, n_angles, rest.min(axis=0) - spacing, rest.max(axis=0) + spacing)
         for _ in range(_PASSES):  # the homography of the reference rings' floor centres, not of their images
-            radii = _floor_radii(fmap, ref_px, ring)
-            bias = _BiasGrid(fmap, radii, n_angles, lo, hi)
             fmap = fit_floor_map(ref_px - bias(_corrected(fmap, ref_px, bias)), rest, camera=camera, units=units,
                                  spacing=spacing, reference=reference, centre_px=fmap.centre_px)
-        radii = _floor_radii(fmap, ref_px, ring)
-        q = _corrected(fmap, xy, _BiasGrid(fmap, radii, n_angles, lo, hi))
+        q = _corrected(fmap, xy, bias)
     else:
         q = fmap.to_floor(xy)
     out = table.copy()

@@ -229,6 +229,18 @@ def test_floor_coordinates_of_a_tilted_distorting_camera(tilted):
     assert np.degrees(np.sqrt(np.mean(on_floor ** 2))) < 0.3 < 0.5 < np.degrees(np.sqrt(np.mean(in_image ** 2)))
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(6))
+def test_floor_coordinates_over_seeds(seed):
+    """The accuracy is not one lucky seed's: each of six (motion, Hexbug headings) within 0.05 px."""
+    video, _ = scene_video(_scene({"seed": seed}, seed=seed))
+    frames = np.stack([video.get_frame(i) for i in range(len(video))])
+    tracks = track_video(ArraySource(frames, fps=30.0), width=2, length=12, progress=False)
+    truth = video.truth()
+    assert _px_error(floor_coordinates(tracks, video.view.camera, reference_frame=0), truth) < 0.05
+    assert _px_error(floor_coordinates(tracks, None, reference_frame=0), truth) > 0.3
+
+
 def test_the_ring_centre_is_corrected_for_the_ellipse_centre_bias(tilted):
     """With the bias model the fitted floor map is the camera's own; without it the map is off by the
     bias (which the floor coordinates of rings, fitted to the same rings, mostly absorb)."""

@@ -169,7 +169,10 @@ class Camera:
     px_per_la : float or None
         Pixels per self-alignment length l_a (scenes and simulations written in pixels).
     calibration : dict or None
-        Camera intrinsics and distortion (``hexbug calibrate``), when known.
+        The camera geometry, when known (``hexbug track --camera``, a scene's tilted camera):
+        ``camera`` (the lens, as ``camera.json`` holds it, or None for a distortion-free lens) and
+        ``floor`` (the floor map of the floor coordinates: homography, units, spacing, reference,
+        pixels per unit; :meth:`hexbug_tracking.floor.FloorMap.to_dict`).
 
     Examples
     --------
