@@ -29,7 +29,7 @@ from hexbug_tracking.io.video import ArraySource
 from hexbug_tracking.track import track_video
 from modelfit.cli import main as hexbug
 from modelfit.scenes.camera import board_image
-from modelfit.scenes.recording import scene_video
+from modelfit.scenes.recording import make_scene, scene_video
 from modelfit.scenes.scene import parse_scene
 
 TILTED = {"tilt_deg": 10.0, "tilt_axis_deg": 30.0, "distortion": [-0.1, 0.0, 0.0, 0.0, 0.0], "px_per_cm": 7.5}
@@ -346,7 +346,7 @@ def test_track_cli_with_camera(tmp_path, tilted, capsys):
 
 # ----------------------------------------------------------------------------- scenes through a camera
 
-def test_scene_camera_defaults_leave_the_frames_bit_for_bit():
+def test_scene_camera_defaults_leave_the_frames_bit_for_bit(tmp_path):
     base = {"structure": {"width": 2, "length": 3}, "dynamics": {"duration": 10.0, "burn_in": 0.0},
             "camera": {"resolution": [320, 160], "px_per_cm": 4.0, "lattice_spacing_cm": 12.0}}
     plain, _ = scene_video(parse_scene(base))
@@ -357,6 +357,10 @@ def test_scene_camera_defaults_leave_the_frames_bit_for_bit():
     assert "x_floor" not in plain.truth().columns
     barely, _ = scene_video(parse_scene({**base, "camera": {**base["camera"], "tilt_deg": 0.5}}))
     assert not np.array_equal(plain.get_frame(2), barely.get_frame(2))
+    paths = make_scene(parse_scene({**base, "camera": {**base["camera"], "tilt_deg": 0.5}}), tmp_path, frames=2,
+                       progress=False)
+    assert read_camera(paths["camera"]).image_size == (320, 160)
+    assert "camera" not in make_scene(parse_scene(base), tmp_path / "flat", frames=2, progress=False)
     t = barely.truth()
     assert {"x_floor", "y_floor", "theta_floor"} <= set(t.columns)
     np.testing.assert_allclose(t[["x_floor", "y_floor"]].to_numpy()[:6], [[0, 0], [1, 0], [2, 0], [0, 1], [1, 1],

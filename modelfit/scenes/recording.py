@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from hexbug_tracking.arrays import tracks_to_arrays
+from hexbug_tracking.camera import write_camera
 from hexbug_tracking.errors import SceneError, VideoError
 from hexbug_tracking.floor import apply_homography
 from hexbug_tracking.io.files import atomic_write
@@ -390,6 +391,8 @@ def _write_outputs(video: SceneVideo, outdir: Path, *, preview, progress, motion
     paths = {}
     paths["truth"] = write_tracks(truth, outdir / "truth.parquet")
     paths["scene"] = write_resolved(video.scene, outdir / "scene_resolved.toml")
+    if video.view is not None:  # the exact lens, for hexbug track --camera
+        paths["camera"] = write_camera(video.view.camera, outdir / "camera.json")
     if motion is not None:
         def save(tmp):
             with open(tmp, "wb") as fh:
@@ -424,7 +427,8 @@ def make_scene(scene, outdir, *, frames: int | None = None, preview=None, engine
     outdir : path
         Gets ``video.mp4`` (or ``.avi``), ``truth.parquet``, ``scene_resolved.toml`` and
         ``trajectory.npz`` (model units: ``t`` (T,), ``u`` (T, N, 2), ``theta`` (T, N) at the frame
-        times, plus the sub-frame samples with motion blur).
+        times, plus the sub-frame samples with motion blur); with a tilted or distorting camera also
+        ``camera.json``, its exact lens (for ``hexbug track --camera``).
     frames : int, optional
         Only the first ``frames`` frames (quick preview; the same frames as the full video).
     preview : path, optional
@@ -436,7 +440,7 @@ def make_scene(scene, outdir, *, frames: int | None = None, preview=None, engine
     Returns
     -------
     dict
-        Paths written: ``video``, ``truth``, ``scene``, ``trajectory``, ``preview``.
+        Paths written: ``video``, ``truth``, ``scene``, ``trajectory``, ``preview`` (and ``camera``).
 
     Examples
     --------
