@@ -28,12 +28,20 @@ same angles, cast from the centre), fitted by the tracker's least-squares concen
 The floor centre is then the point whose ring the tracker would have measured where it did:
 ``q = G^-1 undistort(p - b(q))``, a fixed point reached in two passes, since ``b`` changes over a
 lattice spacing by a fraction of itself. ``b`` is smooth on the scale of the lattice, so it is
-computed on a grid of floor points (a quarter spacing apart) and interpolated (bilinear, 1e-5 px),
-which keeps the correction at a few ms per thousand frames whatever the recording's length; the
-homography is refitted to the corrected reference positions. What the model leaves out: rays the
-tracker drops (a spring, the Hexbug) make its sample of the edge slightly one-sided, and rays are
-cast from the predicted centre, not the true one; both change the measured centre by
-``~ ellipticity x (fraction dropped or offset)``, 0.01 px or less at 10 deg.
+computed once, on a grid of floor points a quarter spacing apart, and interpolated (bilinear: the
+exact fixed point to 3e-6 px); the homography is refitted to the corrected reference positions.
+The whole step costs 0.15 ms per frame of a 2 x 12 ladder, 0.9 ms of a 6 x 30 one.
+
+What the correction changes, and what it cannot. The homography is fitted to the same rings, so a
+bias that varies smoothly across the frame is mostly absorbed by it: on a scene tilted by 10 deg with
+barrel distortion the floor positions move by less than 0.001 px with or without the correction. The
+fitted floor map, though, is the camera's own only with it (0.005-0.012 px from the scene's, against
+0.055-0.059 px without): that matters for what uses the map itself (its pixels per floor unit, the
+polarity's floor angle, a floor measured some other way). The model cannot know which rays the
+tracker dropped (a spring, the Hexbug's body near the wall, an occluder): on an elliptical ring image
+a one-sided loss of rays moves the fitted centre, 0.05-0.06 px rms at 28 px outer radius and 10 deg,
+0.025 px at 15-21 px (where the tracker's own noise dominates). Only a ring fit in floor coordinates
+(the edge points mapped to the floor before the concentric-circle fit) would be free of it.
 
 Real rings have a height: the homography is then that of the plane of the ring tops, which is
 where the ring centres are measured, and floor coordinates are positions in that plane.
