@@ -295,3 +295,23 @@ def test_lattice_frame_of_a_rotated_patch():
     frame = lattice_frame(pts, (1, 19), sites=patch.positions)
     assert frame.rotation_deg == pytest.approx(25.0) and frame.spacing == pytest.approx(37.0)
     assert frame.residual_rms < 1e-12
+
+
+def test_bending_ladder_sweep_model():
+    """The report's Fig. 1 sweep: W = 2, 3, 4 ladders with bending springs, omega_1^2 of each width's own network."""
+    from hexbug_tracking.io.bundled import source_root
+    from modelfit.sweeps.report import scale_sweep
+    from modelfit.sweeps.sweep import expand_tasks, load_sweep
+    from modelfit.sweeps.tasks import ladder_task, resolve_ladder
+
+    sweep = load_sweep(source_root() / "sweeps" / "fig1_width.toml")
+    tasks = expand_tasks(sweep)
+    assert len(tasks) == 12 and sweep.model == "bending_ladder"
+    for w in (2, 3, 4):
+        point = resolve_ladder({**sweep.structure, "width": w, "Pi": 0.07, "D": 0.002})
+        real = Ladder(w, 12, bending=0.016, ring_radius=RING)
+        assert point["omega2"] == pytest.approx(normal_modes(real, k=1).omega2[0], rel=1e-12)
+    short = scale_sweep(sweep, duration=0.02)
+    out = ladder_task(resolve_ladder({**sweep.structure, "width": 3, "Pi": 0.07, "D": 0.002}), seed=1, run=short.run,
+                      output=short.output)
+    assert len(out["curves"]["modes"]["index"]) == 72 and out["observables"]["n_samples"] > 10

@@ -281,6 +281,9 @@ def test_provenance_sees_changes_outside_reports_only(tmp_path):
 def test_committed_report_is_refused_from_a_dirty_tree_and_marked_with_allow_dirty(tmp_path, monkeypatch):
     committed = tmp_path / "paper"
     monkeypatch.setattr(report, "COMMITTED_REPORT", committed)
+    # a section that runs no sweep (fig1 now runs sweeps/fig1_width.toml): provenance is what is tested here
+    monkeypatch.setitem(report.FIGURES, "fig1", ())
+    monkeypatch.setitem(report.SECTIONS, "fig1", lambda res, outdir: report.Section("Fig. 1", "", []))
     monkeypatch.setattr(report, "provenance", lambda root=None: {"commit": "a" * 40, "dirty": True,
                                                                   "changed": ["modelfit/x.py"]})
     with pytest.raises(ParameterError, match="must be built from a clean checkout.*modelfit/x.py"):

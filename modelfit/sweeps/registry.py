@@ -60,6 +60,9 @@ def register_model(spec: ModelSpec) -> ModelSpec:
 
 register_model(ModelSpec("ladder", ladder_task, grid=("N",), resolve=resolve_ladder,
                          structure={"width": 2, "length": 12, "prestretch": DEFAULT_PRESTRETCH}))
+register_model(ModelSpec("bending_ladder", ladder_task, grid=("width",), resolve=resolve_ladder,
+                         structure={"width": 2, "length": 12, "prestretch": DEFAULT_PRESTRETCH, "bending": 0.0,
+                                    "ring_radius": 0.0}))
 register_model(ModelSpec("ladder_ramp", ladder_ramp_task, grid=("D",), resolve=resolve_ladder_ramp, needs_pi=False,
                          structure={"width": 2, "length": 12, "prestretch": DEFAULT_PRESTRETCH, "ramp_from": 1.0,
                                     "ramp_to": 4.0, "ramp_points": 13}))

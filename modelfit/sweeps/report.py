@@ -43,7 +43,7 @@ from hexbug_tracking.io.bundled import software_version, source_root
 from hexbug_tracking.io.files import atomic_write
 from hexbug_tracking.lattice import DEFAULT_PRESTRETCH
 
-from . import report_ladder, report_reduced
+from . import report_ladder, report_reduced, report_width
 from .batch import open_client, serial_execution
 from .estimators import crossing_point, power_law_fit
 from .report_common import Section, fmt, md_table
@@ -59,7 +59,7 @@ FULL_DURATION = 5.0
 FULL_REPLICAS = 4
 #: Section name -> the sweep files it needs, in the order of the report (the paper's figures, then ours).
 FIGURES = {
-    "fig1": (),  # fig:zero_gravity: not reproduced yet (needs bending stiffness in the network)
+    "fig1": ("fig1_width",),  # fig:zero_gravity: ladders whose springs bend between finite rings
     "fig2": ("fig2",),
     "fig3": ("fig3_pi", "fig3_noise", "fig3_onset", "fig3_size"),
     "fig4": ("fig4_rail_series", "fig4_5_rail", "fig4_5_rail_weak", "fig4_5_rail_noise"),
@@ -71,7 +71,7 @@ FIGURES = {
 }
 #: Section name -> the function that draws it from ``{sweep name: SweepResult}`` and the output folder.
 SECTIONS = {
-    "fig1": report_ladder.section_fig1, "fig2": report_ladder.section_fig2, "fig3": report_ladder.section_fig3,
+    "fig1": report_width.section_fig1, "fig2": report_ladder.section_fig2, "fig3": report_ladder.section_fig3,
     "fig4": report_reduced.section_fig4, "fig5": report_reduced.section_fig5, "fig6": report_reduced.section_fig6,
     "phase": report_ladder.section_phase, "fixed_points": report_ladder.section_fixed_points,
     "hysteresis": report_ladder.section_hysteresis,

@@ -22,32 +22,8 @@ from ..model.simulate import force_balance, simulate_ladder
 from .estimators import by_point, crossing_point, linear_extrapolation, logistic_fit, mean_spectrum, power_law_fit
 from .report_common import REGIME_STYLE, Claim, Section, colors, figure, fmt, md_table, save, verdict
 
-__all__ = ["section_fig1", "section_fig2", "section_fig3", "section_phase", "section_fixed_points",
+__all__ = ["section_fig2", "section_fig3", "section_phase", "section_fixed_points",
            "section_hysteresis", "ou_false_peaks"]
-
-
-# ----------------------------------------------------------------------------- Fig. 1
-def section_fig1(res, outdir) -> Section:
-    """``fig:zero_gravity``: the experiment's W = 2, 3, 4 ladders. Not reproduced yet (see the text)."""
-    body = (
-        "The experiment (Fig. 1 b-j): W = 2 and W = 3 ladders oscillate along the lowest transverse mode "
-        "(NICA), W = 4 stays disordered, and the W = 3 ladder oscillates faster than the W = 2 one. In the "
-        "idealized central-force network of the model the transverse stiffness does not depend on W (the "
-        "paper says so, and `hexbug_tracking.lattice.Ladder` reproduces it: omega_1^2 = 0.012713 for every W "
-        "at L = 12), so the model cannot tell these ladders apart: what separates them in the experiment is "
-        "the bending and shear stiffness of the real springs and the finite size of the nodes. **Not "
-        "reproduced yet**: the model counterpart needs bending stiffness in the spring network (the network "
-        "issue). How to add it, once the network has it: a sweep file `sweeps/fig1_width.toml` (model "
-        "`ladder` with the bending key in `[structure]`, `[grid] width = [2, 3, 4]` at the experiment's "
-        "Pi and D ~ 1e-1, `output.modes = true`, `timeseries = true`) and a drawing function in "
-        "`modelfit/sweeps/report_ladder.py` that returns a `Section` like `section_fig2` (M_par, M_perp(t) "
-        "and the mode spectrum per W), then `FIGURES['fig1'] = ('fig1_width',)` in "
-        "`modelfit/sweeps/report.py` points the report at them.\n")
-    claim = Claim("fig:zero_gravity (Fig. 1)", "NICA for W = 2, 3; disorder for W = 4; f(W = 3) > f(W = 2)",
-                  "experiment", "--", "--", "not reproduced yet",
-                  "the idealized network's transverse stiffness is W-independent; needs bending stiffness "
-                  "(network issue)")
-    return Section("Fig. 1 -- experiment: ladders of width W = 2, 3, 4 (fig:zero_gravity)", body, [claim])
 
 
 # ----------------------------------------------------------------------------- Fig. 2

@@ -8,8 +8,10 @@ on the worker. Reductions use the very code that analyses experiments
 
 Bundled models (registered in :data:`modelfit.sweeps.registry.MODELS`):
 
-``ladder``
-    The active ladder, ``eq:N_harmonic_approx`` (:func:`modelfit.model.simulate.simulate_ladder`).
+``ladder``, ``bending_ladder``
+    The active ladder, ``eq:N_harmonic_approx`` (:func:`modelfit.model.simulate.simulate_ladder`);
+    ``bending_ladder`` adds the structure keys ``bending`` and ``ring_radius`` (springs that bend
+    between finite rings, :mod:`hexbug_tracking.bending`) and the grid key ``width``.
     Structure ``width``, ``length``, ``prestretch``; grid ``Pi`` | ``Pi_over_omega2`` |
     ``Pi_minus_Pic``, ``D`` and optionally ``N``: a size series at the aspect ratio and physical
     size of the structure (``W = sqrt(N W0 / L0)``, ``L = N / W``), every spring stiffness
@@ -120,9 +122,15 @@ def _pi_from(point, omega2, *, name):
 
 # ----------------------------------------------------------------------------- ladder
 @lru_cache(maxsize=64)
-def ladder_omega2(width: int, length: int, prestretch: float) -> float:
-    """omega_1^2 (units of k) of ``Ladder(width, length, prestretch)`` with unit stiffness."""
-    return float(normal_modes(Ladder(width, length, prestretch), k=1).omega2[0])
+def ladder_omega2(width: int, length: int, prestretch: float, bending: float = 0.0, ring_radius: float = 0.0) -> float:
+    """omega_1^2 (units of k) of ``Ladder(width, length, prestretch)`` with unit stiffness (and bending springs)."""
+    return float(normal_modes(Ladder(width, length, prestretch, bending=bending, ring_radius=ring_radius),
+                              k=1).omega2[0])
+
+
+def _bending(point: dict) -> dict:
+    """The bending keys of a ``bending_ladder`` point (none for a ``ladder``)."""
+    return {k: float(point[k]) for k in ("bending", "ring_radius") if k in point}
 
 
 def resolve_ladder(point: dict) -> dict:
@@ -130,7 +138,8 @@ def resolve_ladder(point: dict) -> dict:
     w0, l0, alpha = int(point["width"]), int(point["length"]), float(point["prestretch"])
     if alpha <= 1:
         raise ParameterError(f"structure.prestretch must be > 1 for a gapped ladder, got {alpha}")
-    omega2 = ladder_omega2(w0, l0, alpha)
+    bend = _bending(point)
+    omega2 = ladder_omega2(w0, l0, alpha, **bend)
     width, length, stiffness = w0, l0, 1.0
     if "N" in point:
         n = int(point["N"])
@@ -139,11 +148,11 @@ def resolve_ladder(point: dict) -> dict:
             raise ParameterError(f"N = {n} is not a {w0} x {l0} ladder scaled at fixed aspect ratio "
                                  f"(needs N = {l0 // np.gcd(w0, l0)} * {w0 // np.gcd(w0, l0)} * s^2 nodes)")
         length = n // width
-        stiffness = omega2 / ladder_omega2(width, length, alpha)
+        stiffness = omega2 / ladder_omega2(width, length, alpha, **bend)
     pi = _pi_from(point, omega2, name="ladder")
     d = float(point["D"])
     return {"width": width, "length": length, "N": width * length, "prestretch": alpha, "stiffness": stiffness,
-            "omega2": omega2, "Pi": pi, "Pi_over_omega2": pi / omega2, "D": d, "Pi_c": 2.0 * (omega2 + d)}
+            "omega2": omega2, "Pi": pi, "Pi_over_omega2": pi / omega2, "D": d, "Pi_c": 2.0 * (omega2 + d), **bend}
 
 
 def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
@@ -156,7 +165,8 @@ def ladder_task(point: dict, *, seed: int, run: dict, output: dict) -> dict:
     ``dwell_time_mean``, ``dwell_time_cv``, ...). Curves: ``spectrum`` (of ``M_perp``), ``modes``
     (index, omega2, kind, polarity_ms) if ``output.modes``, ``timeseries`` (t, M_par, M_perp) if asked.
     """
-    network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"])
+    network = Ladder(point["width"], point["length"], point["prestretch"], stiffness=point["stiffness"],
+                     **_bending(point))
     n_transient, n_total = _steps(run)
     every = run["save_every"]
     n_record = -(-(n_total - n_transient) // every) * every  # whole saved samples
