@@ -570,8 +570,27 @@ def _memory_section(d: Path, figdir: Path, stamp: str, quick: bool):
     return "\n".join(text), head, []
 
 
+def _structure_section(d: Path, figdir: Path, stamp: str, quick: bool):
+    table = pd.read_csv(d / "structure_fit.csv")
+    head = {}
+    for r in table.itertuples():
+        for key, what in (("coverage_Pi", "coverage of the 95 % interval of Pi"),
+                          ("coverage_D", "coverage of the 95 % interval of D"),
+                          ("median_rel_err_Pi", "median relative error of Pi"),
+                          ("gof_flagged_fraction", "fraction of seeds the goodness of fit flags")):
+            head[f"structure {r.method}: {what}"] = float(getattr(r, key))
+    text = ["`hexbug fit` on recordings of a ladder whose springs bend between finite rings (omega_1^2 = 0.0253, "
+            "twice the ideal network's; Pi = 0.3, D = 0.1, 10^4 frames, budget 16; see `bench_structure.py`), with "
+            "the ideal structure (`--structure ideal`, the default), the structure measured from the same recording "
+            "(`--structure measured`) and the ideal one with a fitted transverse factor (`--separate-stiffness`): "
+            "coverage of the intervals over the seeds, the errors, how often the goodness-of-fit check flags the "
+            "model, the omega_1^2 used and the seconds of one fit.", "", markdown_table(table)]
+    return "\n".join(text), head, []
+
+
 SECTIONS = {"simulate": _sim_section, "track": _track_section, "scenes": _scene_section, "fit": _fit_section,
-            "sweep": _sweep_section, "modes": _modes_section, "memory": _memory_section}
+            "sweep": _sweep_section, "modes": _modes_section, "memory": _memory_section,
+            "structure": _structure_section}
 
 
 def _summary_figure(outdir: Path, sec_data: dict, stamp: str, quick: bool) -> str | None:

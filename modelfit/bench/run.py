@@ -63,6 +63,8 @@ BENCHMARKS = (
     Benchmark("sweep", "bench_sweep.py", "Sweeps: tasks per second on 1 and 2 local workers"),
     Benchmark("modes", "bench_modes.py", "Normal modes: full spectrum and lowest modes of big ladders"),
     Benchmark("memory", "bench_memory.py", "Memory: peak resident memory of hexbug track and hexbug fit"),
+    Benchmark("structure", "bench_structure.py",
+              "Structure: hexbug fit with the ideal, the measured and the separate-stiffness structure"),
 )
 
 #: Run one benchmark's ``main`` in a fresh interpreter: argv = script, quick (0/1), outdir.
