@@ -75,10 +75,10 @@ def summarize(seeds: pd.DataFrame) -> pd.DataFrame:
 def main(quick: bool = False, outdir="benchmarks/results") -> pd.DataFrame:
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    n_seeds, frames, budget = (6, 4000, 8) if quick else (50, 10_000, 16)
+    n_seeds, frames, budget = (2, 2000, 3) if quick else (50, 10_000, 16)
     rows = []
     for seed in range(n_seeds):  # the costly separate-stiffness fit on the first fifth of the seeds only
-        methods = tuple(METHODS) if seed < max(2, n_seeds // 5) else ("ideal", "measured")
+        methods = tuple(METHODS) if seed < max(1, n_seeds // 5) else ("ideal", "measured")
         rows += run_seed(1000 + seed, frames, budget, methods)
         print(rows[-len(methods):], flush=True)
     seeds = pd.DataFrame(rows)

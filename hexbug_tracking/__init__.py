@@ -27,6 +27,9 @@ _API = {
     # structure and normal modes
     "SpringNetwork": "lattice", "Ladder": "lattice", "NormalModes": "lattice", "FloppyModeWarning": "lattice",
     "dynamical_matrix": "lattice", "normal_modes": "lattice", "DEFAULT_PRESTRETCH": "lattice",
+    "with_bending": "lattice", "relax": "lattice", "dynamical_matrix_terms": "lattice",
+    "TriangularLattice": "networks", "Chain": "networks", "build_network": "networks",
+    "read_network": "io.network", "write_network": "io.network", "assign_sites": "sites",
     # the tracks table and its metadata
     "read_tracks": "io.tracks", "write_tracks": "io.tracks", "validate_tracks": "io.tracks",
     "tracks_from_arrays": "io.tracks", "tracks_metadata": "io.tracks",

@@ -24,6 +24,8 @@ _API = {
     "fit_tracks": "fit.pipeline", "FitResult": "fit.pipeline", "fit_document": "fit.pipeline",
     "format_fit": "fit.pipeline", "write_fit_json": "fit.pipeline", "fit_direct": "fit.direct",
     "Estimate": "fit.estimate", "compare_figures": "fit.compare",
+    "infer_structure": "fit.structure", "write_structure": "fit.structure_files",
+    "format_structure": "fit.structure_files",
     # synthetic recordings
     "load_scene": "scenes.scene", "parse_scene": "scenes.scene", "make_scene": "scenes.recording",
     "scene_video": "scenes.recording", "render_tracks": "scenes.recording",

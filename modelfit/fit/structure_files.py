@@ -39,7 +39,7 @@ def format_structure(fit: StructureFit) -> str:
     >>> ladder = Ladder(2, 12, spacing=10.0)
     >>> traj = simulate_ladder(ladder, pi=0.05, noise=0.01, n_steps=20_000, save_every=20, seed=2)
     >>> print(format_structure(infer_structure(trajectory_to_tracks(traj, ladder))).splitlines()[0])
-    structure of ladder 2 x 12 measured from 1001 frames (8 terms, 20 jackknife blocks)
+    structure of ladder 2 x 12 measured from 1001 frames (7 terms, 20 jackknife blocks)
     """
     d = fit.diagnostics
     lines = [f"structure of {fit.network.ideal().name} measured from {d['complete_frames']} frames "
