@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import json
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +53,7 @@ from ..bending import CLAMP
 from ..errors import LatticeError, ParameterError
 from ..lattice import SpringNetwork, relax, with_bending
 from .files import atomic_write, to_json
-from .schema import Key
+from .schema import Key, read_config
 
 __all__ = ["read_network", "write_network", "network_from_dict", "network_to_dict", "EQUILIBRIUM_RTOL"]
 
@@ -86,15 +85,7 @@ def read_network(path: str | os.PathLike) -> SpringNetwork:
     >>> read_network(path).name
     'ladder 3 x 12 with bending'
     """
-    path = Path(path)
-    if not path.is_file():
-        raise LatticeError(f"{path}: no such network file")
-    try:
-        text = path.read_text()
-        data = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise LatticeError(f"{path}: not a readable network file ({type(exc).__name__}: {exc})") from None
-    return network_from_dict(data, source=str(path))
+    return network_from_dict(read_config(path, LatticeError, "network"), source=str(path))
 
 
 def write_network(network: SpringNetwork, path: str | os.PathLike) -> Path:

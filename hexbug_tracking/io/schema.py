@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Key"]
+__all__ = ["Key", "read_config"]
 
 _NAMES = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
 
@@ -117,3 +117,29 @@ class Key:
 
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def read_config(path, error, what: str) -> dict:
+    """The tables of a configuration file (TOML, or JSON by its suffix); ``error(message)`` when it is
+    missing or unreadable (one line naming the file).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "a.toml"
+    >>> _ = path.write_text("[structure]\\nwidth = 3\\n")
+    >>> read_config(path, ValueError, "scene")
+    {'structure': {'width': 3}}
+    """
+    import json
+    import tomllib
+    from pathlib import Path
+
+    path = Path(path)
+    if not path.is_file():
+        raise error(f"{path}: no such {what} file")
+    try:
+        text = path.read_text()
+        return json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise error(f"{path}: not a valid {what} file ({type(exc).__name__}: {exc})") from None

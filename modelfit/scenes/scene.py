@@ -55,7 +55,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -63,7 +62,7 @@ import numpy as np
 
 from hexbug_tracking.errors import HexbugError, SceneError
 from hexbug_tracking.io.files import atomic_write
-from hexbug_tracking.io.schema import Key
+from hexbug_tracking.io.schema import Key, read_config
 from hexbug_tracking.io.network import read_network
 from hexbug_tracking.lattice import DEFAULT_PRESTRETCH, SpringNetwork, normal_modes
 from hexbug_tracking.networks import BUILDERS, build_network
@@ -381,14 +380,7 @@ def load_scene(path: str | os.PathLike, *, network: str | os.PathLike | None = N
     >>> scene.n_frames, scene.structure["width"], scene.structure["length"], scene.dynamics["D"]
     (901, 2, 12, 0.01)
     """
-    path = Path(path)
-    if not path.exists():
-        raise SceneError(f"{path}: no such scene file")
-    try:
-        text = path.read_text()
-        raw = json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise SceneError(f"{path}: not a valid scene file ({exc})") from None
+    raw = read_config(path, SceneError, "scene")
     if network is not None and isinstance(raw, dict):
         raw.setdefault("structure", {})
         if isinstance(raw["structure"], dict):
