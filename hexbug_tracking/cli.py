@@ -7,7 +7,7 @@ module of a ``commands`` package with ``NAME``, ``HELP`` and ``DESCRIPTION`` (pl
 its top, so that ``hexbug --help`` imports nothing heavy, and only the chosen subcommand adds its
 arguments (which may need the library's defaults). Subcommands are thin layers over library
 functions that the tests call directly; a :class:`~hexbug_tracking.errors.HexbugError` is printed as
-one line on stderr, exit status 2.
+one line on stderr, exit status 2; a warning as one line on stderr.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from .errors import HexbugError
 
@@ -47,13 +48,19 @@ def build_parser(prog: str, description: str, command_modules, argv, *, version:
 
 
 def run(parser: argparse.ArgumentParser, argv) -> int:
-    """Parse ``argv`` and run the chosen subcommand; a HexbugError is one line on stderr, status 2."""
+    """Parse ``argv`` and run the chosen subcommand; a HexbugError is one line on stderr, status 2, and a
+    warning one line on stderr."""
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
         parser.print_help()
         return 2
+    def one_line(message, category, filename, lineno, file=None, line=None):
+        print(f"{parser.prog} {args.command}: warning: {message}", file=sys.stderr)
+
     try:
-        result = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = one_line
+            result = args.func(args)
     except HexbugError as exc:
         print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
         return 2

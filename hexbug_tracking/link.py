@@ -27,12 +27,13 @@ import cv2
 import numpy as np
 
 from .detect.first_frame import circle_kernels
+from .detect.appearance import Markers
 from .detect.measure import measure_rings
-from .detect.rings import N_ANGLES, RingModel, to_gray
+from .detect.rings import N_ANGLES, PARTIAL_GAP, RingModel, to_gray
 from .errors import LatticeError
 
-__all__ = ["LatticeFit", "assign_lattice", "resolve_heading", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH",
-           "RADIUS_UPDATE"]
+__all__ = ["LatticeFit", "assign_lattice", "SiteTracker", "REACQUIRE_FRACTION", "FAST_REACH",
+           "RADIUS_UPDATE", "MAX_FLOOR_OUTLIERS"]
 
 #: A lost ring is searched for within this fraction of the lattice spacing of its last position.
 REACQUIRE_FRACTION = 0.45
@@ -40,6 +41,9 @@ REACQUIRE_FRACTION = 0.45
 FAST_REACH = 2.5
 #: Weight of a new measurement in each ring's running radii.
 RADIUS_UPDATE = 0.1
+#: A body axis is not kept when more than this fraction of the floor circle inside its ring is off the
+#: floor colour (a body's two ends take ~10-20 %; more is an occluder over the interior).
+MAX_FLOOR_OUTLIERS = 0.35
 
 
 class LatticeFit:
@@ -147,54 +151,6 @@ def assign_lattice(centres: np.ndarray, width: int, length: int, *, source: str 
     return LatticeFit(order, e_par, e_perp, spacing)
 
 
-def resolve_heading(phi, bx, by, mx, my, marker_weight, prev_theta, marker_area):
-    """Tail-to-head angle from the body axis, the marker and the previous angle (vectorized).
-
-    Parameters
-    ----------
-    phi : (N,) float array
-        Body axis angle modulo pi (radians).
-    bx, by : (N,) float arrays
-        Body centroid relative to the ring centre (pixels).
-    mx, my : (N,) float arrays
-        Marker centroid relative to the ring centre (pixels), NaN where no marker pixel.
-    marker_weight : (N,) float array
-        Summed marker weight (pixels).
-    prev_theta : (N,) float array
-        Previous angle (radians), NaN where unknown.
-    marker_area : float
-        Marker weight of a fully visible marker (pixels); 0 if the scene has no marker.
-
-    Returns
-    -------
-    theta : (N,) float array, radians in (-pi, pi]
-    from_marker : (N,) bool array
-        True where the marker decided head from tail.
-
-    Notes
-    -----
-    The marker decides when at least 30 % of it is seen and, if less than 60 % is seen, it agrees
-    with continuity; otherwise continuity with ``prev_theta`` decides, and with neither, the side
-    of the ring centre the body sits on (a Hexbug pushes forward against its ring).
-    """
-    phi = np.asarray(phi, float)
-    ux, uy = np.cos(phi), np.sin(phi)
-    with np.errstate(invalid="ignore"):
-        s_marker = np.sign((mx - bx) * ux + (my - by) * uy)
-        s_prev = np.sign(np.cos(phi - prev_theta))
-        s_body = np.sign(bx * ux + by * uy)
-    s_body = np.where(s_body == 0, 1.0, s_body)
-    have_prev = np.isfinite(prev_theta) & (s_prev != 0)
-    mw = np.asarray(marker_weight, float)
-    seen = np.isfinite(s_marker) & (s_marker != 0) & (mw >= 0.3 * marker_area) & (marker_area > 0)
-    strong = seen & (mw >= 0.6 * marker_area)
-    use_marker = seen & (strong | ~have_prev | (s_marker == s_prev))
-    s = np.where(use_marker, s_marker, np.where(have_prev, s_prev, np.where(seen, s_marker, s_body)))
-    theta = np.arctan2(s * uy, s * ux)
-    theta = np.where(theta <= -np.pi, np.pi, theta)
-    return theta, use_marker
-
-
 class SiteTracker:
     """Follows every lattice site from frame to frame (see the module docstring).
 
@@ -202,24 +158,26 @@ class SiteTracker:
     ----------
     positions : (N, 2) float array, pixels
         Ring centres on the starting frame, in node order.
-    theta : (N,) float array, radians
-        Polarities on the starting frame (NaN if unknown).
     model : RingModel
     spacing : float
         Lattice spacing (pixels).
     radii : (N, 2) float array, pixels, optional
         Each ring's own (r_in, r_out) on the starting frame (default the model's); afterwards each is
-        followed as a running mean (weight :data:`RADIUS_UPDATE`) of its fully seen measurements.
+        followed as a running mean (weight :data:`RADIUS_UPDATE`) of its fully seen measurements
+        and held while part of its edge is hidden.
+    markers : Markers, optional
+        Each node's head marker (:mod:`hexbug_tracking.detect.appearance`); can be set later
+        (attribute ``markers``), e.g. once learned from the first frames.
     n_angles, iterations : int
         Passed to :func:`~hexbug_tracking.detect.measure.measure_rings`.
     engine : {"auto", "numpy", "numba"}
     """
 
-    def __init__(self, positions, theta, model: RingModel, spacing: float, *, radii=None, n_angles: int = N_ANGLES,
-                 iterations: int = 2, engine: str = "auto"):
+    def __init__(self, positions, model: RingModel, spacing: float, *, radii=None, markers: Markers | None = None,
+                 n_angles: int = N_ANGLES, iterations: int = 2, engine: str = "auto"):
         self.last = np.array(positions, float).reshape(-1, 2)
         self.prev = self.last.copy()
-        self.theta = np.array(theta, float).reshape(-1)
+        self.markers = Markers.none(len(self.last)) if markers is None else markers
         self.found = np.isfinite(self.last).all(axis=1)
         self.had_velocity = np.zeros(len(self.last), bool)
         self.radii = (np.tile([model.r_in, model.r_out], (len(self.last), 1)) if radii is None
@@ -234,16 +192,17 @@ class SiteTracker:
 
     # -- state that a resumed run restores
     def state(self) -> dict:
-        return {"last": self.last.tolist(), "prev": self.prev.tolist(), "theta": self.theta.tolist(),
-                "found": self.found.tolist(), "had_velocity": self.had_velocity.tolist(), "radii": self.radii.tolist()}
+        return {"last": self.last.tolist(), "prev": self.prev.tolist(), "found": self.found.tolist(),
+                "had_velocity": self.had_velocity.tolist(), "radii": self.radii.tolist(),
+                "markers": self.markers.to_dict()}
 
     def restore(self, state: dict) -> None:
         self.last = np.array(state["last"], float)
         self.prev = np.array(state["prev"], float)
-        self.theta = np.array(state["theta"], float)
         self.found = np.array(state["found"], bool)
         self.had_velocity = np.array(state["had_velocity"], bool)
-        self.radii = np.array(state.get("radii", self.radii), float)
+        self.radii = np.array(state["radii"], float)
+        self.markers = Markers.from_dict(state["markers"])
 
     def predict(self) -> np.ndarray:
         v = np.where(self.had_velocity[:, None], self.last - self.prev, 0.0)
@@ -253,13 +212,16 @@ class SiteTracker:
         return self.last + v
 
     def step(self, frame: np.ndarray, gray: np.ndarray) -> dict:
-        """Measure every site on one frame; returns x, y, theta (NaN where not found) and found.
+        """Measure every site on one frame.
 
         ``gray`` may be None: grey levels are then read from the uint8 BGR ``frame`` where needed.
+        Returns :func:`~hexbug_tracking.detect.measure.measure_rings`'s dict (NaN where a site was
+        not found; the body axis ``phi`` also NaN where the ring's interior is hidden beyond
+        :data:`MAX_FLOOR_OUTLIERS`) plus ``found``.
         """
         guess = np.where(self.found[:, None], self.predict(), np.nan)
-        res = measure_rings(frame, gray, guess, self.model, radii=self.radii, n_angles=self.n_angles,
-                            iterations=self.iterations, engine=self.engine)
+        res = measure_rings(frame, gray, guess, self.model, radii=self.radii, markers=self.markers,
+                            n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
         ok = res["ok"].copy()
         retry = np.flatnonzero(~ok & self.found)
         if len(retry):
@@ -269,34 +231,32 @@ class SiteTracker:
                                   iterations=self.iterations + 1, polarity=False, engine=self.engine)
             centres = np.column_stack([again["x"], again["y"]])
             fine = measure_rings(frame, gray, np.where(again["ok"][:, None], centres, np.nan), self.model,
-                                 radii=self.radii[retry], n_angles=self.n_angles, iterations=self.iterations,
-                                 engine=self.engine)
+                                 radii=self.radii[retry], markers=self.markers.take(retry), n_angles=self.n_angles,
+                                 iterations=self.iterations, engine=self.engine)
             for k in res:
                 res[k][retry] = np.where(fine["ok"], fine[k], res[k][retry])
             ok = res["ok"].copy()
         x, y = res["x"].copy(), res["y"].copy()
-        lost = np.flatnonzero(~ok)
-        for i in lost:
+        for i in np.flatnonzero(~ok):
             p = self._reacquire(frame, gray, i, x, y, ok)
             if p is not None:
                 for k in res:
                     res[k][i] = p[k]
                 ok[i] = True
                 x[i], y[i] = p["x"], p["y"]
-        theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
-                                   self.theta, self.model.marker_area)
-        theta = np.where(ok & np.isfinite(res["phi"]), theta, np.nan)
+        with np.errstate(invalid="ignore"):
+            res["phi"] = np.where(ok & (res["floor_outliers"] <= MAX_FLOOR_OUTLIERS), res["phi"], np.nan)
         pos = np.column_stack([x, y])
         new_prev = np.where((ok & self.found)[:, None], self.last, pos)
         self.had_velocity = ok & self.found
         self.prev = np.where(ok[:, None], new_prev, self.prev)
         self.last = np.where(ok[:, None], pos, self.last)
-        self.theta = np.where(np.isfinite(theta), theta, self.theta)
         self.found = ok
+        whole = ok & (res["edge_gap"] <= PARTIAL_GAP)
         measured = np.column_stack([res["r_in"], res["r_out"]])
-        self.radii = np.where(ok[:, None], self.radii + RADIUS_UPDATE * (measured - self.radii), self.radii)
-        return {"x": np.where(ok, x, np.nan), "y": np.where(ok, y, np.nan), "theta": theta, "found": ok,
-                "rms": res["rms"], "n_points": res["n_points"]}
+        self.radii = np.where(whole[:, None], self.radii + RADIUS_UPDATE * (measured - self.radii), self.radii)
+        res["found"] = ok
+        return res
 
     def _reacquire(self, frame, gray, i, x, y, ok):
         """Search for lost ring ``i`` around where it was last seen; a measurement dict or None."""
@@ -333,7 +293,8 @@ class SiteTracker:
             if not coarse["ok"][0]:
                 continue
             res = measure_rings(frame, gray, np.array([[coarse["x"][0], coarse["y"][0]]]), m, radii=self.radii[i:i + 1],
-                                n_angles=self.n_angles, iterations=self.iterations, engine=self.engine)
+                                markers=self.markers.take([i]), n_angles=self.n_angles, iterations=self.iterations,
+                                engine=self.engine)
             if not res["ok"][0]:
                 continue
             p = np.array([res["x"][0], res["y"][0]])

@@ -16,13 +16,14 @@ import queue
 import shutil
 import threading
 import time
+import warnings
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from .detect.appearance import parse_color
+from .detect.appearance import Markers, learn_markers, parse_color
 from .detect.first_frame import find_rings
 from .detect.measure import measure_rings
 from .detect.rings import N_ANGLES, RingModel, is_black, to_gray
@@ -33,7 +34,8 @@ from .io.metadata import Camera, Metadata, Structure, check_exposure
 from .io.tracks import tracks_from_arrays
 from .io.video import FrameSource, TruncatedVideoError, open_source
 from .lattice import DEFAULT_PRESTRETCH
-from .link import SiteTracker, assign_lattice, resolve_heading
+from .heading import LOW_CONFIDENCE, resolve_headings
+from .link import SiteTracker, assign_lattice
 from .progress import progress as progress_bar
 
 __all__ = ["track_video", "summarize", "DEFAULT_CHUNK"]
@@ -124,8 +126,11 @@ def _check_options(source, width, length, first, last, chunk, contrast, n_angles
         raise ParameterError(f"chunk must be >= 1 frame, got {chunk}")
 
 
-#: What is kept of each frame, node by node.
-_MEASURED = ("x", "y", "theta")
+#: What is kept of each frame, node by node (measure_rings's names): positions, body axis, the head/tail
+#: evidence (body and marker centroids, marker weight) and the quality columns.
+_MEASURED = ("x", "y", "phi", "bx", "by", "mx", "my", "marker_weight", "sigma_xy", "sigma_theta", "edge_fraction")
+#: The markers are learned from the first frames tracked (at most one chunk).
+LEARN_FRAMES = 5
 
 
 def _record(frame_idx, time_s, res):
@@ -139,7 +144,8 @@ def _nan_record(frame_idx, time_s, n):
 
 
 def _chunk_frame(records) -> pd.DataFrame:
-    """Records as a long table (frame, time, node, x, y, theta): what a chunk file of a resumable run holds."""
+    """Records as a long table (frame, time, node, and the columns of _MEASURED): what a chunk file of a
+    resumable run holds."""
     n = len(records[0][2])
     return pd.DataFrame({"frame": np.repeat([r[0] for r in records], n), "time": np.repeat([r[1] for r in records], n),
                          "node": np.tile(np.arange(n), len(records)),
@@ -209,7 +215,9 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     roi : (x, y, w, h) or str "x,y,w,h", optional
         Region where the rings are on the first frame (pixels).
     marker_color : str or (R, G, B), optional
-        Head-marker colour; automatic by default (the most saturated colour inside the rings).
+        Head-marker colour; by default each node's marker is learned from the first frames
+        (:mod:`hexbug_tracking.detect.appearance`: the part of the body whose colour stands apart,
+        at one end), or there is none.
     first, last : int
         Frame range (inclusive, 0-based); ``last=None`` goes to the end.
     chunk : int
@@ -235,10 +243,19 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     -------
     DataFrame
         The tracks table (docs/architecture.md), one row per (frame, node), NaN where a node was not
-        seen. Its metadata: producer ``"hexbug track"``, units px and s, the structure, the options
-        and the ring model (``parameters``), and a ``summary`` (:func:`summarize`, plus
-        ``first_frame_positions``, the node centres on the first frame, ``spacing_px`` and
-        ``lattice_angle_deg``).
+        seen, with the quality columns ``sigma_xy`` (px), ``sigma_theta`` (rad) and
+        ``edge_fraction``. Its metadata: producer ``"hexbug track"``, units px and s, the structure,
+        the options, the ring model and the markers (``parameters``), and a ``summary``
+        (:func:`summarize`, plus ``first_frame_positions``, the node centres on the first frame,
+        ``spacing_px``, ``lattice_angle_deg``, and the head/tail decision of
+        :func:`~hexbug_tracking.heading.resolve_headings`: ``sign_confidence`` per node,
+        ``uncertain_heading_nodes``, ``heading_evidence_z``, ``marker_at_tail``).
+
+    Warns
+    -----
+    UserWarning
+        When the head/tail of a node is uncertain (sign_confidence below 0.9) or the markers sit
+        at the tails.
 
     Raises
     ------
@@ -284,11 +301,10 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
             chunks = sorted(resume.glob("chunk_*.parquet"))
             for c in chunks:
                 done.extend(_chunk_records(pd.read_parquet(c), n))
-            model = RingModel(**{k: (tuple(v) if k == "marker" and v is not None else v)
-                                 for k, v in manifest["model"].items()})
+            model = RingModel(**manifest["model"])
             lattice_info = manifest["lattice"]
-            tracker = SiteTracker(lattice_info["first_frame_positions"], np.full(n, np.nan), model,
-                                  lattice_info["spacing_px"], n_angles=n_angles, iterations=iterations, engine=engine)
+            tracker = SiteTracker(lattice_info["first_frame_positions"], model, lattice_info["spacing_px"],
+                                  n_angles=n_angles, iterations=iterations, engine=engine)
             if chunks:
                 last_chunk = chunks[-1]
                 state = json.loads(last_chunk.with_name(last_chunk.stem + ".state.json").read_text())
@@ -305,6 +321,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         next_frame = start
         finish = dict(src=src, fps=fps_, structure=Structure(int(width), int(length), float(prestretch)), opts=opts,
                       t_start=t_start, exposure=check_exposure(exposure))
+        learning = [] if tracker is None else None  # (record, frame) of the first frames, to learn markers on
         try:
             for i, frame, gray in frames_iter:
                 if tracker is None:
@@ -312,13 +329,16 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                         records.append(_nan_record(i, src.frame_time(i), n))
                     else:
                         tracker, model, lattice_info = _initialise(frame, src, width, length, ring_radius_px,
-                                                                   contrast, roi, marker_bgr, n_angles, iterations,
-                                                                   engine)
+                                                                   contrast, roi, n_angles, iterations, engine)
                         if resume is not None:
                             _write_manifest(resume, src, opts, model, lattice_info, start_frame=int(first))
-                        records.append(_record(i, src.frame_time(i), tracker.step(frame, gray)))
-                else:
+                if tracker is not None:
                     records.append(_record(i, src.frame_time(i), tracker.step(frame, gray)))
+                    if learning is not None:
+                        learning.append((len(records) - 1, frame))
+                        if len(learning) == min(LEARN_FRAMES, chunk):
+                            _learn_markers(tracker, learning, records, marker_bgr)
+                            learning = None
                 next_frame = i + 1
                 bar.update(1)
                 if resume is not None and tracker is not None and (next_frame - int(first)) % chunk == 0:
@@ -326,18 +346,23 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                     done.extend(records)
                     records = []
         except TruncatedVideoError as exc:
-            done.extend(records)
             if tracker is None:
                 raise VideoError(f"{exc}; no ring could be tracked before it stopped") from None
-            exc.partial = _finish(done, model=model, lattice_info=lattice_info, truncated_at=exc.frames_read, **finish)
+            if learning:
+                _learn_markers(tracker, learning, records, marker_bgr)
+            done.extend(records)
+            exc.partial = _finish(done, model=model, lattice_info=lattice_info, markers=tracker.markers,
+                                  truncated_at=exc.frames_read, **finish)
             raise
         finally:
             bar.close()
-        done.extend(records)
         if tracker is None:
             raise VideoError(f"{src.path}: frames are all black (frames {first}..{last_}, every pixel below 8 grey "
                              "levels); check the exposure or the file")
-        table = _finish(done, model=model, lattice_info=lattice_info, **finish)
+        if learning:
+            _learn_markers(tracker, learning, records, marker_bgr)
+        done.extend(records)
+        table = _finish(done, model=model, lattice_info=lattice_info, markers=tracker.markers, **finish)
         if resume is not None and resume.exists():
             shutil.rmtree(resume, ignore_errors=True)
         return table
@@ -346,23 +371,47 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
             src.close()
 
 
-def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, marker_bgr, n_angles, iterations, engine):
+def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, n_angles, iterations, engine):
     found = find_rings(frame, n_expected=width * length, ring_radius_px=ring_radius_px, contrast=contrast, roi=roi,
-                       marker_color=None if marker_bgr is None else (marker_bgr[2], marker_bgr[1], marker_bgr[0]),
                        source=str(src.path))
     model = found.attrs["model"]
     centres = found[["x", "y"]].to_numpy(float)
     fit = assign_lattice(centres, width, length, source=str(src.path))
     pos = centres[fit.order]
     radii = found[["r_in", "r_out"]].to_numpy(float)[fit.order]
-    res = measure_rings(frame, None, pos, model, radii=radii, n_angles=n_angles, iterations=iterations, engine=engine)
-    theta, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
-                               np.full(len(pos), np.nan), model.marker_area)
-    tracker = SiteTracker(pos, theta, model, fit.spacing, radii=radii, n_angles=n_angles, iterations=iterations,
+    tracker = SiteTracker(pos, model, fit.spacing, radii=radii, n_angles=n_angles, iterations=iterations,
                           engine=engine)
     info = {"first_frame_positions": pos.tolist(), "spacing_px": fit.spacing,
             "lattice_angle_deg": float(np.degrees(fit.angle))}
     return tracker, model, info
+
+
+def _learn_markers(tracker, learning, records, marker_bgr):
+    """Learn each node's marker on the first frames tracked, measure it there, and give it to the tracker.
+
+    ``learning`` holds (index into ``records``, frame) pairs; their records get the marker
+    measurements, and each marker's ``area`` is the median of its weights there (a marker never seen
+    with at least one pixel's weight is dropped)."""
+    col = {k: 2 + j for j, k in enumerate(_MEASURED)}
+    centres = np.array([np.column_stack([records[r][col["x"]], records[r][col["y"]]]) for r, _ in learning])
+    axes = np.array([records[r][col["phi"]] for r, _ in learning])
+    frames = [f for _, f in learning]
+    markers = learn_markers(frames, centres, tracker.radii, axes, colour=marker_bgr)
+    weights = []
+    for (r, frame), c in zip(learning, centres):
+        res = measure_rings(frame, None, c, tracker.model, radii=tracker.radii, markers=markers,
+                            n_angles=tracker.n_angles, iterations=1, engine=tracker.engine)
+        rec = list(records[r])
+        for k in ("mx", "my", "marker_weight"):
+            rec[col[k]] = np.where(np.isfinite(rec[col["x"]]), res[k], rec[col[k]])
+        records[r] = tuple(rec)
+        weights.append(np.where(res["marker_weight"] > 0, res["marker_weight"], np.nan))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a node never seen with its marker: all NaN
+        area = np.nan_to_num(np.nanmedian(np.array(weights), axis=0))
+    keep = area >= 1.0
+    tracker.markers = Markers(np.where(keep[:, None], markers.colour, np.nan), np.where(keep, markers.tolerance, 0.0),
+                              np.where(keep, area, 0.0))
 
 
 def _write_manifest(resume, src, opts, model, lattice_info, *, start_frame):
@@ -380,27 +429,43 @@ def _write_chunk(resume, records, tracker, next_frame):
     atomic_write(resume / f"{name}.parquet", lambda tmp: df.to_parquet(tmp, index=False))
 
 
-def _finish(records, *, src, fps, structure, opts, model, lattice_info, t_start, exposure, truncated_at=None):
+def _finish(records, *, src, fps, structure, opts, model, lattice_info, markers, t_start, exposure,
+            truncated_at=None):
     """The tracks table of the records (one per frame), with the tracker's metadata.
 
     ``time`` holds the frames' own time stamps (a video file's: dropped frames show as gaps, which
     :func:`~hexbug_tracking.arrays.tracks_to_arrays` finds); the frame rate is the container's, or
-    the time stamps' when the two disagree.
+    the time stamps' when the two disagree. The headings are decided here, over the whole recording
+    (:func:`~hexbug_tracking.heading.resolve_headings`); the summary gets each node's
+    ``sign_confidence``.
     """
     records = sorted(records, key=lambda r: r[0])
     frames = np.array([r[0] for r in records], dtype=np.int64)
     time_s = np.array([r[1] for r in records])
-    x, y, theta = (np.array([r[2 + j] for r in records]).reshape(len(records), structure.n_nodes)
-                   for j in range(len(_MEASURED)))
-    summary = {}
+    m = {k: np.array([r[2 + j] for r in records], float).reshape(len(records), structure.n_nodes)
+         for j, k in enumerate(_MEASURED)}
+    positions = np.stack([m["x"], m["y"]], axis=-1)
+    headings = resolve_headings(m["phi"], positions, body=np.stack([m["bx"], m["by"]], axis=-1),
+                                marker=np.stack([m["mx"], m["my"]], axis=-1), marker_weight=m["marker_weight"],
+                                marker_area=markers.area, sigma_axis=m["sigma_theta"])
+    summary = headings.summary()
+    if summary["uncertain_heading_nodes"]:
+        warnings.warn(f"{src.path}: head and tail uncertain for nodes {summary['uncertain_heading_nodes']} "
+                      f"(sign_confidence below {LOW_CONFIDENCE}: no marker seen, little body offset or motion); "
+                      "their polarity may be reversed over part of the recording", stacklevel=3)
+    if headings.marker_at_tail:
+        warnings.warn(f"{src.path}: the markers sit at the Hexbugs' tails (the body offsets and the motion say so); "
+                      "headings follow the motion", stacklevel=3)
     if len(frames) > 1:
         step = float(np.median(np.diff(time_s) / np.diff(frames)))
         if step > 0 and abs(step * fps - 1.0) > 0.01:
             summary["container_fps"], fps = fps, 1.0 / step
     meta = Metadata(structure=structure, fps=fps, units="px", time_unit="s", source=str(src.path),
                     producer="hexbug track", camera=Camera(exposure=exposure),
-                    parameters={**opts, "ring_model": asdict(model) if model is not None else None})
-    table = tracks_from_arrays(np.stack([x, y], axis=-1), theta, meta, frames=frames, time=time_s)
+                    parameters={**opts, "ring_model": asdict(model) if model is not None else None,
+                                "markers": markers.to_dict()})
+    table = tracks_from_arrays(positions, headings.theta, meta, frames=frames, time=time_s,
+                               columns={k: m[k] for k in ("sigma_xy", "sigma_theta", "edge_fraction")})
     summary = {**summarize(table, elapsed=time.perf_counter() - t_start), **(lattice_info or {}), **summary}
     if truncated_at is not None:
         summary["truncated_at"] = int(truncated_at)

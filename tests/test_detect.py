@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from _scenes import blur_difference, ladder_video
 
-from hexbug_tracking.detect.appearance import parse_color
+from hexbug_tracking.detect.appearance import Markers, learn_markers, parse_color
 from hexbug_tracking.detect.first_frame import find_rings
 from hexbug_tracking.detect.measure import measure_rings
 from hexbug_tracking.detect.rings import to_gray
 from hexbug_tracking.errors import LatticeError, ParameterError, VideoError
-from hexbug_tracking.link import assign_lattice, resolve_heading
+from hexbug_tracking.link import assign_lattice
 
 SMALL = dict(width=2, length=4, resolution=(640, 360))
 
@@ -28,6 +28,20 @@ def _match(found, truth):
 
 def _angle_err(a, b):
     return np.angle(np.exp(1j * (a - b)))
+
+
+def _axis_err(axis, theta):
+    """Error of a body axis (modulo pi) against a heading."""
+    return np.angle(np.exp(2j * (axis - theta))) / 2
+
+
+def _markers(frame, centres, model):
+    """The markers learned on one frame, with their area measured there."""
+    radii = np.tile([model.r_in, model.r_out], (len(centres), 1))
+    axes = measure_rings(frame, None, centres, model)["phi"]
+    markers = learn_markers([frame], centres[None], radii, axes[None])
+    weight = measure_rings(frame, None, centres, model, markers=markers)["marker_weight"]
+    return Markers(markers.colour, markers.tolerance, weight)
 
 
 CLEAN_CASES = {
@@ -60,7 +74,6 @@ def test_find_rings_clean(clean):
     assert model.r_in == pytest.approx(2.5 * k, abs=0.1)
     assert model.r_out == pytest.approx(2.8 * k, abs=0.1)
     assert model.sign == (1 if kw["contrast"] == "light_on_dark" else -1)
-    assert model.marker is not None
 
 
 @pytest.mark.parametrize("px_per_cm", [10.0, 3.5])
@@ -87,31 +100,45 @@ def test_measure_rings_clean(clean, engine):
     name, kw, frames, pos, theta = clean
     model = find_rings(frames[0], n_expected=8).attrs["model"]
     # start 1.5 px off: within the model's search margin
-    res = measure_rings(frames[1], None, pos[1] + [1.0, -1.1], model, engine=engine)
+    markers = _markers(frames[0], pos[0], model)
+    res = measure_rings(frames[1], None, pos[1] + [1.0, -1.1], model, markers=markers, engine=engine)
     assert res["ok"].all()
     err = np.hypot(res["x"] - pos[1][:, 0], res["y"] - pos[1][:, 1])
     assert np.sqrt(np.mean(err ** 2)) < 0.02
-    th, from_marker = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
-                                      np.full(8, np.nan), model.marker_area)
-    assert from_marker.all()
-    dth = _angle_err(th, theta[1])
-    assert np.degrees(np.sqrt(np.mean(dth ** 2))) < 0.5
-    assert np.all(np.abs(dth) < np.pi / 2)  # no head/tail flip
+    assert np.degrees(np.sqrt(np.mean(_axis_err(res["phi"], theta[1]) ** 2))) < 0.5
+    # the marker, learned on another frame, sits ahead of the body along the true heading
+    head = np.column_stack([np.cos(theta[1]), np.sin(theta[1])])
+    ahead = ((res["mx"] - res["bx"]) * head[:, 0] + (res["my"] - res["by"]) * head[:, 1])
+    assert np.all(ahead > 0.5 * 1.5 * kw["px_per_cm"])  # the marker is 1.5 cm ahead of the body centre
+    assert np.all(res["marker_weight"] > 0.5 * markers.area)
 
 
 def test_engines_agree(clean):
     name, kw, frames, pos, theta = clean
     model = find_rings(frames[0], n_expected=8).attrs["model"]
-    gray = to_gray(frames[1])
-    a = measure_rings(frames[1], gray, pos[1] + 0.7, model, engine="numpy")
-    b = measure_rings(frames[1], gray, pos[1] + 0.7, model, engine="numba")
-    np.testing.assert_array_equal(a["ok"], b["ok"])
-    np.testing.assert_array_equal(a["n_points"], b["n_points"])
-    for k in ("x", "y", "r_in", "r_out", "rms", "phi", "bx", "by"):
-        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=k)
-    for k in ("mx", "my", "marker_weight"):
-        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-3, err_msg=k)
-
+    markers = _markers(frames[0], pos[0], model)
+    noisy = np.clip(frames[1] + np.random.default_rng(2).normal(0, 3, frames[1].shape), 0, 255).astype(np.uint8)
+    # a ring with 60 % of its edge in view (its radii held, its centre fitted alone), one with 40 %
+    hidden = noisy.copy()
+    yy, xx = np.mgrid[:hidden.shape[0], :hidden.shape[1]]
+    for node, keep in ((2, 0.6), (5, 0.4)):
+        x, y = pos[1][node]
+        r = model.r_out + 6
+        d = model.r_out * np.cos(np.pi * (1 - keep))
+        hidden[((xx - x) > d) & (np.abs(xx - x) < r) & (np.abs(yy - y) < r)] = 90
+    for image in (noisy, hidden):
+        gray = to_gray(image)
+        a = measure_rings(image, gray, pos[1] + 0.7, model, markers=markers, engine="numpy")
+        b = measure_rings(image, gray, pos[1] + 0.7, model, markers=markers, engine="numba")
+        np.testing.assert_array_equal(a["ok"], b["ok"])
+        np.testing.assert_array_equal(a["n_points"], b["n_points"])
+        for k in ("x", "y", "r_in", "r_out", "rms", "phi", "bx", "by", "sigma_xy", "sigma_theta", "edge_fraction",
+                  "edge_gap", "floor_outliers", "elong"):
+            np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-6, err_msg=k)
+        for k in ("mx", "my", "marker_weight"):
+            np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-3, err_msg=k)
+    assert a["ok"].tolist() == [True, True, True, True, True, False, True, True]
+    assert a["edge_gap"][2] > np.radians(120) and a["r_out"][2] == model.r_out  # held
 
 
 def test_colour_sampling_equals_grey_frame(clean):
@@ -152,10 +179,7 @@ def test_hard_frames(case):
     assert res["ok"].all()
     err = np.hypot(res["x"] - pos[2][:, 0], res["y"] - pos[2][:, 1])
     assert np.sqrt(np.mean(err ** 2)) < 0.15
-    th, _ = resolve_heading(res["phi"], res["bx"], res["by"], res["mx"], res["my"], res["marker_weight"],
-                            theta[1], model.marker_area)
-    dth = _angle_err(th, theta[2])
-    assert np.degrees(np.sqrt(np.mean(dth ** 2))) < 3.0
+    assert np.degrees(np.sqrt(np.mean(_axis_err(res["phi"], theta[2]) ** 2))) < 3.0
 
 
 def test_occluded_ring_is_not_invented():
@@ -212,27 +236,13 @@ def test_parse_color():
 def test_given_marker_colour():
     kw = {**SMALL, "seed": 4, "appearance": {"marker_colour": [30, 60, 230]}}
     frames, pos, theta, vis = ladder_video(n_frames=1, **kw)
-    model = find_rings(frames[0], n_expected=8, marker_color=(30, 60, 230)).attrs["model"]
-    assert model.marker == (230.0, 60.0, 30.0)
-
-
-# ----------------------------------------------------------------------------- heading
-
-def test_resolve_heading_rules():
-    phi = np.array([0.3, 0.3, 0.3, 0.3, 0.3])
-    u = np.array([np.cos(0.3), np.sin(0.3)])
-    bx, by = np.zeros(5) + 2 * u[0], np.zeros(5) + 2 * u[1]          # body ahead along +u
-    mx = np.array([-10 * u[0], np.nan, np.nan, -10 * u[0], -10 * u[0]])  # marker behind (head at -u)
-    my = np.array([-10 * u[1], np.nan, np.nan, -10 * u[1], -10 * u[1]])
-    mw = np.array([20.0, 0.0, 0.0, 8.0, 8.0])
-    prev = np.array([np.nan, 0.3 + np.pi, np.nan, 0.3, np.nan])
-    th, used = resolve_heading(phi, bx, by, mx, my, mw, prev, 20.0)
-    # 0: strong marker decides; 1: no marker, continuity; 2: nothing, body side; 3: weak marker
-    # disagreeing with continuity loses; 4: weak marker with no history decides
-    expect = np.angle(np.exp(1j * np.array([0.3 + np.pi, 0.3 + np.pi, 0.3, 0.3, 0.3 + np.pi])))
-    np.testing.assert_allclose(_angle_err(th, expect), 0, atol=1e-12)
-    np.testing.assert_array_equal(used, [True, False, False, False, True])
-    assert np.all(th > -np.pi) and np.all(th <= np.pi)
+    model = find_rings(frames[0], n_expected=8).attrs["model"]
+    radii = np.tile([model.r_in, model.r_out], (8, 1))
+    axes = measure_rings(frames[0], None, pos[0], model)["phi"]
+    given = learn_markers([frames[0]], pos[0][None], radii, axes[None], colour=(230.0, 60.0, 30.0))
+    assert np.all(given.colour == [230.0, 60.0, 30.0]) and np.all(given.tolerance > 15)
+    learned = learn_markers([frames[0]], pos[0][None], radii, axes[None])
+    assert np.abs(learned.colour - [230.0, 60.0, 30.0]).max() < 8
 
 
 # ----------------------------------------------------------------------------- lattice

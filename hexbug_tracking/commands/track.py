@@ -97,6 +97,10 @@ def main(args) -> None:
               f"min {s['found_per_frame_min']}; {s['missing']} missing positions in {s['gaps']} gaps "
               f"(longest {s['longest_gap']} frames); rings: {'light' if rm['sign'] > 0 else 'dark'}, "
               f"radii {rm['r_in']:.2f}/{rm['r_out']:.2f} px, ladder at {s['lattice_angle_deg']:.2f} deg")
+        markers = sum(c is not None for c in meta.parameters["markers"]["colour"])
+        print(f"head/tail: markers on {markers} of {s['nodes']} nodes; lowest sign confidence "
+              f"{min(s['sign_confidence']):.3f}" + (f"; uncertain for nodes {s['uncertain_heading_nodes']}"
+                                                    if s["uncertain_heading_nodes"] else ""))
         if args.camera is not None:
             f = meta.camera.calibration["floor"]
             print(f"floor coordinates in {'cm' if f['units'] == 'cm' else 'lattice spacings'}, plane fitted to the "

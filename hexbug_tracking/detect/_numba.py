@@ -14,20 +14,28 @@ import numba as nb
 import numpy as np
 
 from .rings import (
+    BODY_LEVEL_QUANTILE,
     BODY_THRESHOLD,
+    FLOOR_INSET,
+    FLOOR_INSET_PX,
+    FLOOR_SAMPLES,
     FLOOR_TOLERANCE,
+    MAX_EDGE_GAP,
+    MEASURED_KEYS,
     MIN_CONTRAST_FRACTION,
     MIN_POINT_FRACTION,
     N_TAIL,
     OUTLIER_FLOOR_PX,
     OUTLIER_SIGMAS,
+    PARTIAL_GAP,
+    QUANTIZATION_VARIANCE,
     RAY_STEP_PX,
     RECAST_PX,
 )
 
 __all__ = ["measure_rings_numba"]
 
-_N_OUT = 15  # ok x y r_in r_out contrast n_points rms phi bx by mx my marker_weight elong
+_N_OUT = len(MEASURED_KEYS)
 
 
 @nb.njit(cache=True, nogil=True)
@@ -89,6 +97,31 @@ def _median_inplace(a, n):
     for i in range(1, k):
         lower = max(lower, a[i])
     return (lower + upper) / 2
+
+
+@nb.njit(cache=True, nogil=True)
+def _select_inplace(a, n, k):
+    """The k-th smallest of ``a[:n]`` (``np.partition(a[:n], k)[k]``), reordering ``a[:n]``."""
+    lo, hi = 0, n - 1
+    while lo < hi:
+        pivot = a[(lo + hi) // 2]
+        i, j = lo, hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            break
+    return a[k]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -169,8 +202,9 @@ def _ray_directions(n_ang):
 
 
 @nb.njit(cache=True, nogil=True)
-def _edges(g, cx, cy, r_in, r_out, sign, floor, m, ca, sa, px, py, pe, patch):
-    """Fill px, py, pe with edge points; returns (count, contrast, profile max, interior)."""
+def _edges(g, cx, cy, r_in, r_out, sign, floor, contrast0, m, ca, sa, px, py, pe, pa, patch):
+    """Fill px, py, pe (edge: 0 outer, 1 inner), pa (ray) with edge points; returns (count, contrast,
+    profile max)."""
     n_ang = len(ca)
     n_r = int(math.floor((r_out + m + 1e-9 - (r_in - m)) / RAY_STEP_PX)) + 1
     P = np.empty((n_ang, n_r))
@@ -181,7 +215,7 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, ca, sa, px, py, pe, patch):
         if good[a]:
             n_good += 1
     if n_good == 0:
-        return 0, 0.0, 0.0, 0.0
+        return 0, 0.0, 0.0
     kp = np.empty(n_ang, np.int64)
     peak = np.empty(n_ang)
     fo = np.zeros(n_ang)
@@ -213,16 +247,27 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, ca, sa, px, py, pe, patch):
     pmax = -np.inf
     for k in range(max(0, k_mean - 2), min(n_r, k_mean + 3)):
         pmax = max(pmax, _median_where(P[:, k], good, buf))
-    interior = _median_where(fi, good, buf)
     cont = np.empty(2 * n_ang)
     n_cont = 0
     count = 0
     c = np.empty(n_ang)
+    near = np.empty(n_ang, np.bool_)
     for edge in range(2):
+        # the floor level and the contrast of the rays that see the floor near the ring model's level
+        # (an occluder over most of the other rays does not move them)
+        n_near = 0
         for a in range(n_ang):
-            c[a] = peak[a] - (fo[a] if edge == 0 else fi[a])
-        c_med = _median_where(c, good, buf)
-        fl_med = _median_where(fo if edge == 0 else fi, good, buf)
+            fl = fo[a] if edge == 0 else fi[a]
+            near[a] = good[a] and abs(fl) < FLOOR_TOLERANCE * contrast0
+            n_near += near[a]
+        if n_near == 0:
+            continue
+        fl_med = _median_where(fo if edge == 0 else fi, near, buf)
+        for a in range(n_ang):
+            fl = fo[a] if edge == 0 else fi[a]
+            c[a] = peak[a] - fl
+            near[a] = good[a] and abs(fl - fl_med) < FLOOR_TOLERANCE * contrast0
+        c_med = _median_where(c, near, buf)
         for a in range(n_ang):
             fl = fo[a] if edge == 0 else fi[a]
             t = (peak[a] + fl) / 2
@@ -266,11 +311,12 @@ def _edges(g, cx, cy, r_in, r_out, sign, floor, m, ca, sa, px, py, pe, patch):
             px[count] = cx + rc * ca[a]
             py[count] = cy + rc * sa[a]
             pe[count] = edge
+            pa[count] = a
             count += 1
             cont[n_cont] = c[a]
             n_cont += 1
     contrast = _median_inplace(cont, n_cont) if n_cont > 0 else 0.0
-    return count, contrast, pmax, interior
+    return count, contrast, pmax
 
 
 @nb.njit(cache=True, nogil=True)
@@ -309,7 +355,7 @@ def _solve_spd(A, b, x):
 
 
 @nb.njit(cache=True, nogil=True)
-def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
+def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep, fix_radii):
     for i in range(n):
         keep[i] = True
     res = np.empty(n)
@@ -352,6 +398,10 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
             A[2, 0], A[2, 1], A[2, 2] = a0o, a1o, n_o if n_o > 0 else 1.0
             A[3, 0], A[3, 1], A[3, 2], A[3, 3] = a0i, a1i, 0.0, n_i if n_i > 0 else 1.0
             b[0], b[1], b[2], b[3] = b0, b1, b_o, b_i
+            if fix_radii:  # the centre alone: the radii's rows and columns dropped
+                A[2, 0] = A[2, 1] = A[3, 0] = A[3, 1] = A[3, 2] = 0.0
+                A[2, 2] = A[3, 3] = 1.0
+                b[2] = b[3] = 0.0
             _solve_spd(A, b, step)
             cx += step[0]
             cy += step[1]
@@ -402,8 +452,68 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep):
 
 
 @nb.njit(cache=True, nogil=True)
-def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, tol, has_marker, out):
+def _colour(bgr, has_colour, g, y, x, ch):
+    """Channel ``ch`` of pixel (y, x): BGR when the frame has colour, else the grey level."""
+    if has_colour:
+        return float(bgr[y, x, ch])
+    return _px(g, y, x)
+
+
+@nb.njit(cache=True, nogil=True)
+def _reaches_inside(samples, n_ch, n_samples, floor_c, level, hidden_start, hidden, cx, cy, r_f, w, h):
+    """True when the part of the edge hidden (the arc ``hidden_start`` .. ``+ hidden``, radians)
+    reaches inside the ring: two or more floor-circle pixels in that sector off the floor colour."""
+    if hidden <= 0:
+        return False
+    n_off = 0
+    j = 0
+    for k in range(n_samples):  # the samples kept in order, skipping those off the frame
+        a = 2 * math.pi * k / n_samples
+        x, y = math.floor(cx + r_f * math.cos(a) + 0.5), math.floor(cy + r_f * math.sin(a) + 0.5)
+        if not (0 <= x < w and 0 <= y < h):
+            continue
+        if (a - hidden_start) % (2 * math.pi) < hidden:
+            d2 = 0.0
+            for ch in range(n_ch):
+                d2 += (samples[ch, j] - floor_c[ch]) ** 2
+            if math.sqrt(d2) > 0.5 * level:
+                n_off += 1
+        j += 1
+    return n_off >= 2
+
+
+@nb.njit(cache=True, nogil=True)
+def _polarity(bgr, has_colour, g, cx, cy, r_in, marker, tol, has_marker, hidden_start, hidden, dist, sel, offx, offy,
+              out):
+    """Body axis, centroid, marker and their quality of one Hexbug into ``out`` (the numpy reference is
+    :func:`hexbug_tracking.detect.rings._polarity_one`); ``dist``, ``sel``, ``offx``, ``offy`` are
+    scratch arrays as long as the disc's bounding box."""
     h, w = g.shape[0], g.shape[1]
+    n_ch = 3 if has_colour else 1
+    # the floor inside the ring: per-channel median and scatter of a circle of pixels just inside the wall
+    r_f = r_in - max(FLOOR_INSET_PX, FLOOR_INSET * r_in)
+    samples = np.empty((3, FLOOR_SAMPLES))
+    n_s = 0
+    for k in range(FLOOR_SAMPLES):
+        a = 2 * math.pi * k / FLOOR_SAMPLES
+        x, y = math.floor(cx + r_f * math.cos(a) + 0.5), math.floor(cy + r_f * math.sin(a) + 0.5)
+        if 0 <= x < w and 0 <= y < h:
+            for ch in range(n_ch):
+                samples[ch, n_s] = _colour(bgr, has_colour, g, int(y), int(x), ch)
+            n_s += 1
+    if n_s < FLOOR_SAMPLES // 2:
+        return
+    floor_c = np.zeros(3)
+    noise2 = 0.0
+    buf = np.empty(FLOOR_SAMPLES)
+    for ch in range(n_ch):
+        for k in range(n_s):
+            buf[k] = samples[ch, k]
+        floor_c[ch] = _median_inplace(buf, n_s)
+        for k in range(n_s):
+            buf[k] = abs(samples[ch, k] - floor_c[ch])
+        noise2 += (1.4826 * _median_inplace(buf, n_s)) ** 2 / n_ch
+    noise2 += QUANTIZATION_VARIANCE
     r_lim = r_in - 1.0
     x0, x1 = max(0, int(math.floor(cx - r_lim))), min(w - 1, int(math.ceil(cx + r_lim)))
     y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
@@ -411,19 +521,25 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
     if nx <= 0 or ny <= 0:
         return
     colour = has_marker and has_colour
-    # one pass over the disc: body contrast (kept for the moments), its maximum, and the marker sums
-    b = np.zeros((ny, nx))
+    # one pass over the disc: each pixel's colour distance from the floor and offset, kept in the
+    # scratch arrays (the distances twice: ``sel`` is reordered by the quantile), and the marker sums
     tol2 = (tol * (1.0 + 1e-6)) ** 2
     n_in = 0
-    bmax = 0.0
     s = msx = msy = 0.0
     for j in range(ny):
+        dy = y0 + j - cy
         for i in range(nx):
-            dx, dy = x0 + i - cx, y0 + j - cy
+            dx = x0 + i - cx
             if dx * dx + dy * dy < r_lim * r_lim:
-                v = abs(sign * (_px(g, y0 + j, x0 + i) - floor) - interior)
-                b[j, i] = v
-                bmax = max(bmax, v)
+                d2 = 0.0
+                for ch in range(n_ch):
+                    dd = _colour(bgr, has_colour, g, y0 + j, x0 + i, ch) - floor_c[ch]
+                    d2 += dd * dd
+                v = math.sqrt(d2)
+                dist[n_in] = v
+                sel[n_in] = v
+                offx[n_in] = dx
+                offy[n_in] = dy
                 n_in += 1
                 if colour:
                     d2 = 0.0
@@ -438,39 +554,80 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, sign, floor, interior, marker, t
                             msy += mw * dy
     if n_in == 0:
         return
-    t0 = BODY_THRESHOLD * bmax
-    m0 = sx = sy = 0.0
-    for j in range(ny):
-        for i in range(nx):
-            wgt = b[j, i] - t0
-            if wgt > 0:
-                m0 += wgt
-                sx += wgt * (x0 + i - cx)
-                sy += wgt * (y0 + j - cy)
+    level = _select_inplace(sel, n_in, int(BODY_LEVEL_QUANTILE * (n_in - 1)))
+    n_out = 0
+    for k in range(n_s):
+        d2 = 0.0
+        for ch in range(n_ch):
+            d2 += (samples[ch, k] - floor_c[ch]) ** 2
+        if math.sqrt(d2) > 0.5 * level:
+            n_out += 1
+    out[19] = n_out / n_s
+    if _reaches_inside(samples, n_ch, FLOOR_SAMPLES, floor_c, level, hidden_start, hidden, cx, cy, r_f, w, h):
+        return
+    # weights: the contrast above the threshold, capped at the level (a marker weighs as body); the
+    # centroid and second moments from raw sums about the ring centre
+    t0 = BODY_THRESHOLD * level
+    m0 = sx = sy = sxx = syy = sxy = 0.0
+    for p in range(n_in):
+        wgt = min(dist[p], level) - t0
+        dist[p] = wgt
+        if wgt > 0:
+            dx, dy = offx[p], offy[p]
+            m0 += wgt
+            sx += wgt * dx
+            sy += wgt * dy
+            sxx += wgt * dx * dx
+            syy += wgt * dy * dy
+            sxy += wgt * dx * dy
     if not m0 > 0:
         return
     bx, by = sx / m0, sy / m0
-    m20 = m02 = m11 = 0.0
-    for j in range(ny):
-        for i in range(nx):
-            wgt = b[j, i] - t0
-            if wgt > 0:
-                ux, uy = x0 + i - cx - bx, y0 + j - cy - by
-                m20 += wgt * ux * ux
-                m02 += wgt * uy * uy
-                m11 += wgt * ux * uy
-    m20 /= m0
-    m02 /= m0
-    m11 /= m0
-    out[8] = 0.5 * math.atan2(2 * m11, m20 - m02)
+    m20, m02, m11 = sxx / m0 - bx * bx, syy / m0 - by * by, sxy / m0 - bx * by
+    # the axis angle's sensitivity to each body pixel's weight, times the pixels' noise
+    a, c = m20 - m02, 2 * m11
+    den = max(a * a + c * c, 1e-300)
+    sens = 0.0
+    for p in range(n_in):
+        if dist[p] > 0:
+            ux, uy = offx[p] - bx, offy[p] - by
+            dphi = 0.5 * (2 * a * (ux * uy - m11) - c * (ux * ux - uy * uy - a)) / (m0 * den)
+            sens += dphi * dphi
+    out[8] = 0.5 * math.atan2(c, a)
     out[9] = bx
     out[10] = by
-    out[14] = math.hypot(m20 - m02, 2 * m11) / max(m20 + m02, 1e-12)
+    out[14] = math.hypot(a, c) / max(m20 + m02, 1e-12)
+    out[16] = math.sqrt(noise2 * sens)
     if colour:
         out[13] = s
         if s > 0:
             out[11] = msx / s
             out[12] = msy / s
+
+
+@nb.njit(cache=True, nogil=True)
+def _largest_gap(used, n_ang):
+    """Largest arc (radians) between two rays with an edge point (2 pi when none has one), and the
+    angle of the ray where it starts."""
+    first = -1
+    for a in range(n_ang):
+        if used[a]:
+            first = a
+            break
+    if first < 0:
+        return 2 * math.pi, 0.0
+    best = run = 0
+    start = last = first
+    for k in range(1, n_ang + 1):
+        a = (first + k) % n_ang
+        if used[a]:
+            if run > best:
+                best, start = run, last
+            run = 0
+            last = a
+        else:
+            run += 1
+    return (best + 1) * 2 * math.pi / n_ang, start * 2 * math.pi / n_ang
 
 
 @nb.njit(cache=True, nogil=True)
@@ -498,13 +655,16 @@ def _touch(g, cx, cy, reach):
 
 @nb.njit(cache=True, nogil=True)
 def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, search_px, n_ang, iterations,
-                 polarity, marker, tol, has_marker):
+                 polarity, markers, tols):
     n = centres.shape[0]
     out = np.full((n, _N_OUT), np.nan)
     px = np.empty(2 * n_ang)
     py = np.empty(2 * n_ang)
     pe = np.empty(2 * n_ang, np.int64)
+    pa = np.empty(2 * n_ang, np.int64)
     keep = np.empty(2 * n_ang, np.bool_)
+    used = np.empty(n_ang, np.bool_)
+    dist, sel, offx, offy = np.empty(0), np.empty(0), np.empty(0), np.empty(0)  # the polarity's scratch
     side = 4
     for i in range(n):
         side = max(side, int(2 * (radii[i, 1] + _margin(radii[i, 0], radii[i, 1], search_px))) + 4)
@@ -527,21 +687,27 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
         if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r_in0) and math.isfinite(r_out0)):
             continue
         failed = False
+        fix = False
         count = 0
-        contrast = pmax = interior = 0.0
+        contrast = pmax = 0.0
         r_out = r_out0
         r_in = r_in0
         for it in range(iterations):
-            count, contrast, pmax, interior = _edges(g, cx, cy, r_in0, r_out0, sign, floor, margin, ca, sa, px, py,
-                                                     pe, patch)
+            count, contrast, pmax = _edges(g, cx, cy, r_in0, r_out0, sign, floor, contrast0, margin, ca, sa, px,
+                                           py, pe, pa, patch)
             n_outer = 0
+            for a in range(n_ang):
+                used[a] = False
             for k in range(count):
+                used[pa[k]] = True
                 if pe[k] == 0:
                     n_outer += 1
             if count < MIN_POINT_FRACTION * 2 * n_ang or n_outer < 6:
                 failed = True
                 break
-            ncx, ncy, r_out, r_in = _fit(px, py, pe, count, cx, cy, r_out0, r_in0, keep)
+            # part of the edge hidden: the ring's own radii held, the centre fitted alone
+            fix = _largest_gap(used, n_ang)[0] > PARTIAL_GAP
+            ncx, ncy, r_out, r_in = _fit(px, py, pe, count, cx, cy, r_out0, r_in0, keep, fix)
             shift = math.hypot(ncx - cx, ncy - cy)
             cx, cy = ncx, ncy
             if not math.isfinite(shift) or shift > margin:
@@ -551,28 +717,35 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
                 break
         if failed:
             continue
-        n_keep = 0
-        n0 = 0
-        n1 = 0
-        sc = ss = 0.0
+        n_keep = n0 = n1 = 0
         sr = 0.0
+        a00 = a01 = a11 = a0o = a1o = a0i = a1i = 0.0
+        for a in range(n_ang):
+            used[a] = False
         for k in range(count):
             if keep[k]:
+                used[pa[k]] = True
                 n_keep += 1
+                dx, dy = px[k] - cx, py[k] - cy
+                rho = max(math.sqrt(dx * dx + dy * dy), 1e-9)
+                j0, j1 = dx / rho, dy / rho  # (minus) the fit's Jacobian for the centre
+                a00 += j0 * j0
+                a01 += j0 * j1
+                a11 += j1 * j1
                 if pe[k] == 0:
                     n0 += 1
+                    a0o += j0
+                    a1o += j1
                 else:
                     n1 += 1
-                dx, dy = px[k] - cx, py[k] - cy
-                rho = math.sqrt(dx * dx + dy * dy)
-                if rho > 0:  # unit vector of the point's direction (cos, sin of its angle)
-                    sc += dx / rho
-                    ss += dy / rho
+                    a0i += j0
+                    a1i += j1
                 rr = rho - (r_out if pe[k] == 0 else r_in)
                 sr += rr * rr
         if n_keep < MIN_POINT_FRACTION * 2 * n_ang:
             continue
-        if math.hypot(sc / n_keep, ss / n_keep) > 0.5:
+        gap, gap_start = _largest_gap(used, n_ang)
+        if gap > MAX_EDGE_GAP:  # less than half of the edge in view: not measured
             continue
         tl = max(1.0, 0.08 * r_out0)
         if (abs(r_out - r_out0) > tl or abs(r_in - r_in0) > tl or contrast < 0.4 * contrast0
@@ -581,6 +754,16 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
         rms = math.sqrt(sr / n_keep)
         if rms > 0.3 + 0.25 * wall or pmax < MIN_CONTRAST_FRACTION * contrast0:
             continue
+        # centre covariance: residual variance times the centre block of the inverse normal matrix (with
+        # the radii free, their Schur complement), the points counted no denser than one per pixel of edge
+        if not fix:
+            a00 -= a0o * a0o / max(n0, 1) + a0i * a0i / max(n1, 1)
+            a01 -= a0o * a1o / max(n0, 1) + a0i * a1i / max(n1, 1)
+            a11 -= a1o * a1o / max(n0, 1) + a1i * a1i / max(n1, 1)
+        det = a00 * a11 - a01 * a01
+        dof = n_keep - (2 if fix else 4)
+        density = max(1.0, n_ang / (2 * math.pi * r_out0))
+        var = sr / max(dof, 1) * density * 0.5 * (a00 + a11) / det if det > 0 else np.inf
         out[i, 0] = 1.0
         out[i, 1] = cx
         out[i, 2] = cy
@@ -589,16 +772,21 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
         out[i, 5] = contrast
         out[i, 6] = n_keep
         out[i, 7] = rms
+        out[i, 15] = math.sqrt(var)
+        out[i, 17] = n_keep / (2.0 * n_ang)
+        out[i, 18] = gap
         if polarity:
-            _polarity(bgr, has_colour, g, cx, cy, r_in0, sign, floor, interior, marker, tol, has_marker, out[i])
+            hidden = gap if gap > PARTIAL_GAP else 0.0
+            side = int(2 * r_in0) + 3
+            if len(dist) < side * side:
+                dist, sel = np.empty(side * side), np.empty(side * side)
+                offx, offy = np.empty(side * side), np.empty(side * side)
+            _polarity(bgr, has_colour, g, cx, cy, r_in0, markers[i], tols[i], tols[i] > 0, gap_start, hidden, dist, sel,
+                      offx, offy, out[i])
     return out, sink
 
 
-_KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
-         "marker_weight", "elong")
-
-
-def measure_rings_numba(frame, gray, centres, radii, model, n_angles, iterations, polarity):
+def measure_rings_numba(frame, gray, centres, radii, model, markers, n_angles, iterations, polarity):
     """Same contract as :func:`hexbug_tracking.detect.rings.measure_rings_numpy`.
 
     ``gray`` may be None for a uint8 BGR ``frame``: the kernel then reads grey levels straight from
@@ -615,13 +803,12 @@ def measure_rings_numba(frame, gray, centres, radii, model, n_angles, iterations
         img = bgr
     else:
         img = gray.reshape(gray.shape[0], gray.shape[1], 1)
-    has_marker = model.marker is not None
-    marker = np.asarray(model.marker if has_marker else (0.0, 0.0, 0.0), np.float64)
+    colours, tols = markers.kernel_arrays(len(centres))
     out, _ = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64),
                           np.ascontiguousarray(radii, np.float64), float(model.sign), float(model.contrast),
                           float(model.floor), float(model.search_px), int(n_angles), int(iterations), bool(polarity),
-                          marker, float(model.marker_tolerance), has_marker)
-    res = {k: out[:, j].copy() for j, k in enumerate(_KEYS)}
+                          colours, tols)
+    res = {k: out[:, j].copy() for j, k in enumerate(MEASURED_KEYS)}
     res["ok"] = res["ok"] > 0
     res["n_points"] = res["n_points"].astype(int)
     return res

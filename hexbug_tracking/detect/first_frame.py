@@ -1,11 +1,10 @@
-"""First frame: find every ring of an image with no prior knowledge, and the head-marker colour.
+"""First frame: find every ring of an image with no prior knowledge.
 
 :func:`find_rings` scans circle responses over scales (an image pyramid), takes the scale of the
 ring's outer edge, measures the ring model (radii, contrast, floor) from the median radial profile
 about the candidates and refines every candidate with
-:func:`~hexbug_tracking.detect.measure.measure_rings`;
-:func:`~hexbug_tracking.detect.appearance.estimate_colors` then fills in the marker colour of the
-:class:`~hexbug_tracking.detect.rings.RingModel`.
+:func:`~hexbug_tracking.detect.measure.measure_rings`. (The Hexbugs' markers are learned
+afterwards, from the first frames: :mod:`hexbug_tracking.detect.appearance`.)
 Every later frame is measured by :func:`~hexbug_tracking.detect.measure.measure_rings` from the
 previous centres.
 """
@@ -21,7 +20,6 @@ import pandas as pd
 
 from ..errors import ParameterError, VideoError
 from .measure import measure_rings
-from .appearance import estimate_colors
 from .rings import RAY_STEP_PX, RingModel, to_gray
 
 __all__ = ["find_rings", "circle_kernels", "SIZE_RANGE"]
@@ -72,6 +70,10 @@ def _peaks(resp: np.ndarray, r: float, threshold: float) -> np.ndarray:
     return np.column_stack([xs[order], ys[order], resp[ys, xs][order]])
 
 
+#: Columns of the coordinate maps :func:`_sample` hands to cv2.remap.
+_MAP_WIDTH = 4096
+
+
 def _sample(gray32, x, y):
     """Bilinear grey levels of a float32 image at float coordinates (any shape); NaN off the image.
 
@@ -79,10 +81,17 @@ def _sample(gray32, x, y):
     the ring fit refines, and many times faster than indexing.
     """
     shape = np.shape(x)
-    mx = np.asarray(x, np.float32).reshape(-1, shape[-1] if len(shape) else 1)
-    my = np.asarray(y, np.float32).reshape(mx.shape)
-    out = cv2.remap(gray32, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
-    return out.reshape(shape)
+    # the points as a map of at most _MAP_WIDTH columns (cv2.remap takes maps under 32767 rows and
+    # columns), padded with a point off the image
+    n = int(np.prod(shape, dtype=np.int64))
+    width = max(1, min(n, _MAP_WIDTH))
+    rows = -(-n // width)
+    mx = np.full(rows * width, -10.0, np.float32)
+    my = np.full(rows * width, -10.0, np.float32)
+    mx[:n], my[:n] = np.ravel(x), np.ravel(y)
+    out = cv2.remap(gray32, mx.reshape(rows, width), my.reshape(rows, width), cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan)
+    return out.ravel()[:n].reshape(shape)
 
 
 def _radial_profiles(gray32, centres, radii, n_angles=64):
@@ -169,7 +178,7 @@ def _coarse_centres(gray32, centres, r_guess, n_angles=64):
 
 
 def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_px: float | None = None,
-               contrast: str = "auto", roi=None, marker_color=None, source: str = "frame") -> pd.DataFrame:
+               contrast: str = "auto", roi=None, source: str = "frame") -> pd.DataFrame:
     """Find every ring of a frame, with no prior knowledge but (optionally) how many there are.
 
     Parameters
@@ -183,9 +192,6 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
         Dark rings on a light floor, light rings on a dark floor, or decide from the image.
     roi : (x, y, w, h) ints, optional
         Only look there (pixels).
-    marker_color : str or (R, G, B), optional
-        Head-marker colour (see :func:`~hexbug_tracking.detect.appearance.parse_color`); default: the most saturated colour inside
-        the rings.
     source : str
         Name used in error messages.
 
@@ -221,13 +227,13 @@ def find_rings(frame: np.ndarray, *, n_expected: int | None = None, ring_radius_
     if n_expected and coarse and len(coarse) < len(scales):
         try:
             df = _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in coarse], n_expected,
-                                      contrast, marker_color, source)
+                                      contrast, source)
         except VideoError:
             df = None
         if df is not None and len(df) == n_expected:
             return df
     return _rings_at_best_scale(frame, gray_full, gray, (x0, y0), [scan(*s) for s in scales], n_expected, contrast,
-                                marker_color, source)
+                                source)
 
 
 #: Lowest pyramid level of the first, fast scale scan (rings of outer radius >= 20 px are seen there).
@@ -315,7 +321,7 @@ class _ScaleScan:
         return self._done[level, r]
 
 
-def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, contrast, marker_color, source):
+def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, contrast, source):
     """The rings at the best of the scanned scales ``results`` (from :class:`_ScaleScan`)."""
     best = max(s[2] for s in results)
     if not best > 0:
@@ -383,6 +389,5 @@ def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, co
     if len(df):
         model = replace(model, r_in=float(df["r_in"].median()), r_out=float(df["r_out"].median()),
                         contrast=float(df["contrast"].median()))
-        model = estimate_colors(frame, df[["x", "y"]].to_numpy(float), model, marker_color=marker_color)
     df.attrs["model"] = model
     return df

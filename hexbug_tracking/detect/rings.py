@@ -33,7 +33,8 @@ import numpy as np
 
 __all__ = ["RingModel", "measure_rings_numpy", "to_gray", "is_black", "RAY_STEP_PX", "N_ANGLES", "N_TAIL",
            "MIN_CONTRAST_FRACTION", "FLOOR_TOLERANCE", "OUTLIER_SIGMAS", "OUTLIER_FLOOR_PX", "MIN_POINT_FRACTION",
-           "RECAST_PX", "BODY_THRESHOLD"]
+           "RECAST_PX", "BODY_LEVEL_QUANTILE", "BODY_THRESHOLD", "QUANTIZATION_VARIANCE", "MAX_EDGE_GAP", "PARTIAL_GAP", "FLOOR_SAMPLES", "FLOOR_INSET_PX",
+           "FLOOR_INSET", "MEASURED_KEYS", "inner_disc"]
 
 #: Radial step of the profile samples along each ray (pixels).
 RAY_STEP_PX = 0.5
@@ -55,8 +56,30 @@ MIN_POINT_FRACTION = 0.3
 #: Rays are cast again from the new centre only if the fit moved it by more than this (pixels):
 #: rays from a centre that far off still meet the edges where they are (see benchmarks/track_knobs).
 RECAST_PX = 0.5
-#: Body pixels: contrast above this fraction of the largest contrast inside the ring.
+#: The body's contrast level: this quantile of the colour distance from the floor over the pixels inside
+#: the ring (the body covers more than 5 % of them, a marker less, so a bright marker does not set it).
+BODY_LEVEL_QUANTILE = 0.95
+#: Body pixels: contrast above this fraction of the body's level; each weighs its contrast above it,
+#: capped at the level (a marker weighs as body).
 BODY_THRESHOLD = 0.2
+#: Variance (grey levels^2) of 8-bit rounding, the least noise a pixel has.
+QUANTIZATION_VARIANCE = 1.0 / 12.0
+#: A ring is measured only if no arc wider than this (radians) lacks edge points: at least half of
+#: its edge is in view.
+MAX_EDGE_GAP = math.pi
+#: With an arc wider than this (radians) without edge points (a hand, a cable; a spring spoils
+#: ~20 degrees), the ring's radii are held at its own and its centre is fitted alone.
+PARTIAL_GAP = math.radians(45.0)
+#: The floor colour inside a ring is the per-channel median of this many pixels on a circle ...
+FLOOR_SAMPLES = 64
+#: ... this far inside the inner wall: max(FLOOR_INSET_PX, FLOOR_INSET * r_in) pixels.
+FLOOR_INSET_PX = 1.5
+FLOOR_INSET = 0.1
+
+
+#: What :func:`~hexbug_tracking.detect.measure.measure_rings` returns for each ring, in the kernel's order.
+MEASURED_KEYS = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
+                 "marker_weight", "elong", "sigma_xy", "sigma_theta", "edge_fraction", "edge_gap", "floor_outliers")
 
 
 @dataclass(frozen=True)
@@ -73,12 +96,6 @@ class RingModel:
         Median wall-minus-floor grey-level difference (positive, grey levels).
     floor : float
         Median floor grey level.
-    marker : (3,) tuple of float or None
-        Head-marker colour (B, G, R), None when no marker was found.
-    marker_tolerance : float
-        Colour distance (grey levels) below which a pixel counts as marker.
-    marker_area : float
-        Typical summed marker weight of one Hexbug (pixels) on the first frame.
     search_px : float
         Extra reach of the rays (pixels) for a first guess that may be far off.
     """
@@ -88,9 +105,6 @@ class RingModel:
     sign: int
     contrast: float
     floor: float
-    marker: tuple | None = None
-    marker_tolerance: float = 60.0
-    marker_area: float = 0.0
     search_px: float = 0.0
 
     @property
@@ -141,7 +155,8 @@ def _bilinear(g, x, y):
 
 
 def _edges_numpy(gray, cx, cy, model, n_angles):
-    """Edge points of one ring from rays cast at (cx, cy): (x, y, edge) arrays, edge 0 = outer."""
+    """Edge points of one ring from rays cast at (cx, cy): x, y, edge (0 = outer), ray arrays, the
+    median edge contrast and the median radial profile near its peak."""
     m = model.margin
     radii = np.arange(model.r_in - m, model.r_out + m + 1e-9, RAY_STEP_PX)
     ang = 2 * np.pi * np.arange(n_angles) / n_angles
@@ -162,8 +177,7 @@ def _edges_numpy(gray, cx, cy, model, n_angles):
     k_mean = int(np.argmax(P.sum(axis=0)))
     near = slice(max(0, k_mean - 2), min(n_r, k_mean + 3))
     profile = np.median(P[good_ray][:, near], axis=0) if good_ray.any() else np.zeros(1)
-    xs, ys, es = [], [], []
-    contrast_all = []
+    xs, ys, es, rays, contrast_all = [np.zeros(0)], [np.zeros(0)], [np.zeros(0, int)], [np.zeros(0, int)], [np.zeros(0)]
     for edge, fl in ((0, fo), (1, fi)):
         c = peak - fl
         t = (peak + fl) / 2
@@ -183,8 +197,13 @@ def _edges_numpy(gray, cx, cy, model, n_angles):
             j0, j1 = np.minimum(j + 1, n_r - 1), j
             before = np.where(idx[None, :] <= (j - 2)[:, None], P, -np.inf).max(axis=1)
             clean = before < t
-        c_med = np.median(c[good_ray]) if good_ray.any() else 0.0
-        fl_med = np.median(fl[good_ray]) if good_ray.any() else 0.0
+        # the floor level and the contrast of the rays that see the floor near the ring model's level
+        # (an occluder over most of the other rays does not move them)
+        near = good_ray & (np.abs(fl) < FLOOR_TOLERANCE * model.contrast)
+        if not near.any():
+            continue
+        fl_med = np.median(fl[near])
+        c_med = np.median(c[good_ray & (np.abs(fl - fl_med) < FLOOR_TOLERANCE * model.contrast)])
         ok = (good_ray & has & clean & (c > MIN_CONTRAST_FRACTION * c_med) & (c > 0)
               & (np.abs(fl - fl_med) < FLOOR_TOLERANCE * abs(c_med)))
         rows = np.arange(n_angles)
@@ -196,14 +215,16 @@ def _edges_numpy(gray, cx, cy, model, n_angles):
         xs.append(cx + r_cross[ok] * ca[ok])
         ys.append(cy + r_cross[ok] * sa[ok])
         es.append(np.full(int(ok.sum()), edge))
+        rays.append(rows[ok])
         contrast_all.append(c[ok])
     cont = np.concatenate(contrast_all)
-    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(es),
-            float(np.median(cont)) if len(cont) else 0.0, radii, profile, float(np.median(fi[good_ray])) if good_ray.any() else 0.0)
+    return (np.concatenate(xs), np.concatenate(ys), np.concatenate(es), np.concatenate(rays),
+            float(np.median(cont)) if len(cont) else 0.0, profile)
 
 
-def _fit_concentric(x, y, e, cx, cy, r_out, r_in):
-    """Gauss-Newton fit of two concentric circles with robust rejection; returns cx, cy, r_out, r_in, keep."""
+def _fit_concentric(x, y, e, cx, cy, r_out, r_in, fix_radii=False):
+    """Gauss-Newton fit of two concentric circles (or of their centre alone, ``fix_radii``) with robust
+    rejection; returns cx, cy, r_out, r_in, keep."""
     keep = np.ones(len(x), bool)
     for sweep in range(3):
         for _ in range(4):
@@ -213,7 +234,7 @@ def _fit_concentric(x, y, e, cx, cy, r_out, r_in):
             rho = np.where(rho > 0, rho, 1e-9)
             res = rho - np.where(ek == 0, r_out, r_in)
             J = np.column_stack([-dx / rho, -dy / rho, -(ek == 0).astype(float), -(ek == 1).astype(float)])
-            has = J[:, 2:].any(axis=0)
+            has = J[:, 2:].any(axis=0) & (not fix_radii)
             J = J[:, np.r_[True, True, has]]
             step = np.linalg.lstsq(J, -res, rcond=None)[0]
             cx += step[0]
@@ -246,14 +267,27 @@ def _fit_concentric(x, y, e, cx, cy, r_out, r_in):
     return cx, cy, r_out, r_in, keep
 
 
+def _largest_gap(rays, n_angles):
+    """Largest arc (radians) between two rays (indices) with an edge point (2 pi when there are none),
+    and the angle of the ray where it starts."""
+    used = np.unique(rays)
+    if len(used) == 0:
+        return 2 * math.pi, 0.0
+    steps = np.diff(np.r_[used, used[0] + n_angles])
+    k = int(np.argmax(steps))
+    return float(steps[k]) * 2 * math.pi / n_angles, float(used[k]) * 2 * math.pi / n_angles
+
+
 def _refine_one(gray, cx, cy, model, n_angles, iterations):
     out = dict(ok=False, x=np.nan, y=np.nan, r_in=np.nan, r_out=np.nan, contrast=0.0, n_points=0, rms=np.nan,
-               interior=0.0)
+               sigma_xy=np.nan, edge_fraction=np.nan, edge_gap=np.nan)
+    fix = False
     for it in range(iterations):
-        x, y, e, contrast, radii, profile, interior = _edges_numpy(gray, cx, cy, model, n_angles)
+        x, y, e, ray, contrast, profile = _edges_numpy(gray, cx, cy, model, n_angles)
         if len(x) < MIN_POINT_FRACTION * 2 * n_angles or (e == 0).sum() < 6:
             return out
-        ncx, ncy, r_out, r_in, keep = _fit_concentric(x, y, e, cx, cy, model.r_out, model.r_in)
+        fix = _largest_gap(ray, n_angles)[0] > PARTIAL_GAP
+        ncx, ncy, r_out, r_in, keep = _fit_concentric(x, y, e, cx, cy, model.r_out, model.r_in, fix)
         shift = math.hypot(ncx - cx, ncy - cy)
         cx, cy = ncx, ncy
         if shift > model.margin or not np.isfinite(shift):
@@ -262,50 +296,122 @@ def _refine_one(gray, cx, cy, model, n_angles, iterations):
             break
     if keep.sum() < MIN_POINT_FRACTION * 2 * n_angles:
         return out
-    # the surviving points must surround the centre, not sit on one side of it
-    ang = np.arctan2(y[keep] - cy, x[keep] - cx)
-    if math.hypot(np.cos(ang).mean(), np.sin(ang).mean()) > 0.5:
+    gap, gap_start = _largest_gap(ray[keep], n_angles)
+    if gap > MAX_EDGE_GAP:  # less than half of the edge in view
         return out
     tol = max(1.0, 0.08 * model.r_out)
     if (abs(r_out - model.r_out) > tol or abs(r_in - model.r_in) > tol or contrast < 0.4 * model.contrast
             or min((e[keep] == 0).sum(), (e[keep] == 1).sum()) < 0.2 * n_angles):
         return out
-    rho = np.hypot(x[keep] - cx, y[keep] - cy)
-    res = rho - np.where(e[keep] == 0, r_out, r_in)
+    dx, dy, ek = x[keep] - cx, y[keep] - cy, e[keep]
+    rho = np.maximum(np.hypot(dx, dy), 1e-9)
+    res = rho - np.where(ek == 0, r_out, r_in)
     # a real ring: a thin circular wall (small residuals) whose median profile has the ring's contrast
-    if np.sqrt(np.mean(res ** 2)) > 0.3 + 0.25 * model.wall or profile.max() < MIN_CONTRAST_FRACTION * model.contrast:
+    rms = float(np.sqrt(np.mean(res ** 2)))
+    if rms > 0.3 + 0.25 * model.wall or profile.max() < MIN_CONTRAST_FRACTION * model.contrast:
         return out
-    out.update(ok=True, x=cx, y=cy, r_in=r_in, r_out=r_out, contrast=contrast, n_points=int(keep.sum()),
-               rms=float(np.sqrt(np.mean(res ** 2))), interior=interior)
+    # centre covariance: residual variance times the centre block of the inverse normal matrix (radii
+    # free: their Schur complement), the points counted no denser than one per pixel of edge
+    jac = np.column_stack([dx / rho, dy / rho])
+    normal = jac.T @ jac
+    if not fix:
+        for edge in (0, 1):
+            g = jac[ek == edge].sum(axis=0)
+            normal -= np.outer(g, g) / max(int((ek == edge).sum()), 1)
+    dof = len(res) - (2 if fix else 4)
+    density = max(1.0, n_angles / (2 * math.pi * model.r_out))
+    det = normal[0, 0] * normal[1, 1] - normal[0, 1] ** 2
+    var = float((res ** 2).sum()) / max(dof, 1) * density * 0.5 * (normal[0, 0] + normal[1, 1]) / det \
+        if det > 0 else np.inf
+    out.update(ok=True, x=cx, y=cy, r_in=r_in, r_out=r_out, contrast=contrast, n_points=int(keep.sum()), rms=rms,
+               sigma_xy=math.sqrt(var), edge_fraction=keep.sum() / (2.0 * n_angles), edge_gap=gap,
+               edge_gap_start=gap_start)
     return out
 
 
-def _polarity_one(frame, gray, cx, cy, model, interior):
-    """Body axis angle (mod pi), body centroid and marker centroid of one Hexbug (numpy reference)."""
-    h, w = gray.shape
-    r_lim = model.r_in - 1.0
+def inner_disc(frame, gray, cx, cy, r_in):
+    """The pixels inside a ring and its floor colour: what the body axis and the marker are measured on.
+
+    Parameters
+    ----------
+    frame : (H, W, 3) array or None
+        Colour frame (BGR); None or grey: ``gray`` is used.
+    gray : (H, W) array
+    cx, cy, r_in : float
+        Ring centre and inner radius (pixels).
+
+    Returns
+    -------
+    dict or None
+        ``dx``, ``dy`` (M,) pixel offsets from the centre (pixels ``r < r_in - 1``); ``colour`` (M, C)
+        their values (C = 3 channels, or 1 for grey); ``floor`` (C,) the per-channel median of
+        :data:`FLOOR_SAMPLES` pixels on a circle :data:`FLOOR_INSET` inside the wall and
+        ``floor_samples`` (K, C) those pixels at angles ``floor_angles`` (K,); ``noise2`` the mean per-channel variance of the floor
+        (robust, from the samples); ``distance`` (M,) each pixel's colour distance from the floor.
+        None when the circle leaves the frame.
+    """
+    h, w = gray.shape[:2]
+    colour = frame is not None and np.ndim(frame) == 3
+    img = frame if colour else np.asarray(gray)[:, :, None]
+    r_f = r_in - max(FLOOR_INSET_PX, FLOOR_INSET * r_in)
+    a = 2 * np.pi * np.arange(FLOOR_SAMPLES) / FLOOR_SAMPLES
+    fx = np.floor(cx + r_f * np.cos(a) + 0.5).astype(int)
+    fy = np.floor(cy + r_f * np.sin(a) + 0.5).astype(int)
+    in_frame = (fx >= 0) & (fx < w) & (fy >= 0) & (fy < h)
+    r_lim = r_in - 1.0
     x0, x1 = max(0, int(math.floor(cx - r_lim))), min(w - 1, int(math.ceil(cx + r_lim)))
     y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
+    if in_frame.sum() < FLOOR_SAMPLES // 2 or x1 < x0 or y1 < y0:
+        return None
+    samples = img[fy[in_frame], fx[in_frame]].astype(np.float64)
+    floor = np.median(samples, axis=0)
     yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     dx, dy = xx - cx, yy - cy
     inside = dx * dx + dy * dy < r_lim * r_lim
-    b = np.abs(model.sign * (gray[y0:y1 + 1, x0:x1 + 1] - model.floor) - interior)
-    b = np.where(inside, b, 0.0)
-    t0 = BODY_THRESHOLD * b.max()
-    wgt = np.clip(b - t0, 0, None)
+    values = img[yy[inside], xx[inside]].astype(np.float64)
+    return dict(dx=dx[inside], dy=dy[inside], colour=values, floor=floor, floor_samples=samples,
+                floor_angles=a[in_frame],
+                noise2=float(np.mean((1.4826 * np.median(np.abs(samples - floor), axis=0)) ** 2)) + QUANTIZATION_VARIANCE,
+                distance=np.sqrt(((values - floor) ** 2).sum(axis=1)))
+
+
+def _polarity_one(frame, gray, cx, cy, r_in, marker, tolerance, hidden_start=0.0, hidden=0.0):
+    """Body axis angle (mod pi), centroid, marker centroid and their quality, of one Hexbug (numpy reference).
+
+    ``marker`` is the node's (B, G, R) marker colour and ``tolerance`` its colour tolerance (0: no
+    marker). ``hidden_start`` .. ``+ hidden`` (radians) is the arc of the ring's edge an occluder hides
+    (``hidden`` 0: none); when it reaches inside the ring (two or more pixels of the floor circle in
+    that sector off the floor colour) the body is not measured.
+    """
+    result = dict(phi=np.nan, bx=np.nan, by=np.nan, mx=np.nan, my=np.nan, marker_weight=0.0, elong=np.nan,
+                  sigma_theta=np.nan, floor_outliers=np.nan)
+    disc = inner_disc(frame, gray, cx, cy, r_in)
+    if disc is None or not len(disc["dx"]):
+        return result
+    dx, dy, b = disc["dx"], disc["dy"], disc["distance"]
+    level = np.partition(b, int(BODY_LEVEL_QUANTILE * (len(b) - 1)))[int(BODY_LEVEL_QUANTILE * (len(b) - 1))]
+    off_floor = np.sqrt(((disc["floor_samples"] - disc["floor"]) ** 2).sum(axis=1))
+    result["floor_outliers"] = float(np.mean(off_floor > 0.5 * level))
+    if hidden > 0:
+        sector = np.mod(disc["floor_angles"] - hidden_start, 2 * np.pi) < hidden
+        if (sector & (off_floor > 0.5 * level)).sum() >= 2:
+            return result
+    t0 = BODY_THRESHOLD * level
+    wgt = np.clip(np.minimum(b, level) - t0, 0, None)
     m0 = wgt.sum()
-    result = dict(phi=np.nan, bx=np.nan, by=np.nan, mx=np.nan, my=np.nan, marker_weight=0.0, elong=0.0)
     if not m0 > 0:
         return result
     bx, by = (wgt * dx).sum() / m0, (wgt * dy).sum() / m0
     ux, uy = dx - bx, dy - by
     mu20, mu02, mu11 = (wgt * ux * ux).sum() / m0, (wgt * uy * uy).sum() / m0, (wgt * ux * uy).sum() / m0
-    result.update(phi=0.5 * math.atan2(2 * mu11, mu20 - mu02), bx=bx, by=by,
-                  elong=math.hypot(mu20 - mu02, 2 * mu11) / max(mu20 + mu02, 1e-12))
-    if model.marker is not None and frame is not None and frame.ndim == 3:
-        col = frame[y0:y1 + 1, x0:x1 + 1].astype(np.float32)
-        dist = np.sqrt(((col - np.asarray(model.marker, np.float32)) ** 2).sum(axis=2))
-        mw = np.where(inside, np.clip(1.0 - dist / model.marker_tolerance, 0, None), 0.0)
+    am, cm = mu20 - mu02, 2 * mu11
+    # the axis angle's sensitivity to each body pixel's weight, times the pixels' noise
+    dphi = 0.5 * (2 * am * (ux * uy - mu11) - cm * (ux * ux - uy * uy - am)) / (m0 * max(am * am + cm * cm, 1e-300))
+    result.update(phi=0.5 * math.atan2(cm, am), bx=bx, by=by, elong=math.hypot(am, cm) / max(mu20 + mu02, 1e-12),
+                  sigma_theta=math.sqrt(disc["noise2"] * float((dphi[wgt > 0] ** 2).sum())))
+    if tolerance > 0 and disc["colour"].shape[1] == 3:
+        dist = np.sqrt(((disc["colour"].astype(np.float32) - np.asarray(marker, np.float32)) ** 2).sum(axis=1))
+        mw = np.clip(1.0 - dist / tolerance, 0, None)
         s = mw.sum()
         result["marker_weight"] = float(s)
         if s > 0:
@@ -313,25 +419,27 @@ def _polarity_one(frame, gray, cx, cy, model, interior):
     return result
 
 
-def measure_rings_numpy(frame, gray, centres, radii, model, n_angles, iterations, polarity):
+def measure_rings_numpy(frame, gray, centres, radii, model, markers, n_angles, iterations, polarity):
     """The plain numpy reference of :func:`hexbug_tracking.detect.measure.measure_rings` (same contract;
-    ``radii`` is the (N, 2) array of each ring's (r_in, r_out))."""
+    ``radii`` is the (N, 2) array of each ring's (r_in, r_out), ``markers`` a
+    :class:`~hexbug_tracking.detect.appearance.Markers`)."""
     n = len(centres)
-    keys = ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms", "phi", "bx", "by", "mx", "my",
-            "marker_weight", "elong")
-    out = {k: np.full(n, np.nan) for k in keys}
+    out = {k: np.full(n, np.nan) for k in MEASURED_KEYS}
     out["ok"] = np.zeros(n, bool)
     out["n_points"] = np.zeros(n, int)
     out["marker_weight"] = np.zeros(n)
+    colours, tolerances = markers.kernel_arrays(n)
     for i, (cx, cy) in enumerate(centres):
         if not (np.isfinite(cx) and np.isfinite(cy) and np.all(np.isfinite(radii[i]))):
             continue
         ring = replace(model, r_in=float(radii[i, 0]), r_out=float(radii[i, 1]))
         r = _refine_one(gray, float(cx), float(cy), ring, n_angles, iterations)
-        for k in ("ok", "x", "y", "r_in", "r_out", "contrast", "n_points", "rms"):
-            out[k][i] = r[k]
+        gap_start = r.pop("edge_gap_start", 0.0)
+        for k, v in r.items():
+            out[k][i] = v
         if r["ok"] and polarity:
-            p = _polarity_one(frame, gray, r["x"], r["y"], ring, r["interior"])
+            hidden = r["edge_gap"] if r["edge_gap"] > PARTIAL_GAP else 0.0
+            p = _polarity_one(frame, gray, r["x"], r["y"], ring.r_in, colours[i], tolerances[i], gap_start, hidden)
             for k, v in p.items():
                 out[k][i] = v
     return out
