@@ -315,3 +315,20 @@ def test_bending_ladder_sweep_model():
     out = ladder_task(resolve_ladder({**sweep.structure, "width": 3, "Pi": 0.07, "D": 0.002}), seed=1, run=short.run,
                       output=short.output)
     assert len(out["curves"]["modes"]["index"]) == 72 and out["observables"]["n_samples"] > 10
+
+
+def test_modes_and_simulate_take_a_network_file(tmp_path):
+    from hexbug_tracking.io.tracks import read_tracks, tracks_metadata
+
+    path = write_network(Ladder(3, 12, bending=0.016, ring_radius=RING), tmp_path / "real.toml")
+    out = subprocess.run([sys.executable, "-m", "modelfit.cli", "modes", "--network", str(path), "-k", "1"],
+                         capture_output=True, text=True)
+    assert out.returncode == 0 and "0.030" in out.stdout.splitlines()[1], out.stdout + out.stderr
+    out = subprocess.run([sys.executable, "-m", "modelfit.cli", "modes", "--width", "2"], capture_output=True, text=True)
+    assert out.returncode == 2 and "--network FILE" in out.stderr
+    tracks = tmp_path / "sim.parquet"
+    out = subprocess.run([sys.executable, "-m", "modelfit.cli", "simulate", "--network", str(path), "--pi", "0.05",
+                          "--noise", "0.01", "--steps", "100", "--save-every", "10", "--seed", "1", "-o", str(tracks)],
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert tracks_metadata(read_tracks(tracks)).structure.name == "ladder 3 x 12 with bending"

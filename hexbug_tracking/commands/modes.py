@@ -13,8 +13,10 @@ DESCRIPTION = ("Print the normal modes of a W x L ladder (ascending omega^2 in u
 def add_arguments(p) -> None:
     from ..lattice import DEFAULT_PRESTRETCH
 
-    p.add_argument("--width", type=int, required=True, help="number of rows W")
-    p.add_argument("--length", type=int, required=True, help="number of free columns L")
+    p.add_argument("--width", type=int, default=None, help="number of rows W (a ladder)")
+    p.add_argument("--length", type=int, default=None, help="number of free columns L (a ladder)")
+    p.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="any network from a network file (TOML/JSON) instead of the ideal W x L ladder")
     p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
                    help=f"alpha = l_eq / l0 (default {DEFAULT_PRESTRETCH})")
     p.add_argument("-k", "--modes", type=int, default=None,
@@ -24,10 +26,14 @@ def add_arguments(p) -> None:
 
 def main(args) -> None:
     from ..io.files import atomic_write
+    from ..errors import ParameterError
+    from ..io.network import read_network
     from ..lattice import Ladder, normal_modes
     from ..plots import plot_mode_shapes
 
-    network = Ladder(args.width, args.length, args.prestretch)
+    if (args.network is None) == (args.width is None or args.length is None):
+        raise ParameterError("give either --width and --length (the ideal ladder) or --network FILE")
+    network = read_network(args.network) if args.network else Ladder(args.width, args.length, args.prestretch)
     modes = normal_modes(network, k=args.modes)
     table = modes.table()
     print(table.to_string(index=False, float_format=lambda v: f"{v:.6f}"))

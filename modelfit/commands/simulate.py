@@ -26,6 +26,9 @@ def add_arguments(p) -> None:
     p.add_argument("--length", type=int, default=12, help="number of free columns L (default 12)")
     p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
                    help=f"alpha = l_eq / l0 (default {DEFAULT_PRESTRETCH})")
+    p.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="simulate this network (a network file, TOML/JSON) instead of the W x L ladder; its lengths "
+                        "are rescaled to --spacing")
     p.add_argument("--spacing", type=float, default=DEFAULT_SPACING_LA,
                    help=f"lattice spacing in l_a (default {DEFAULT_SPACING_LA:g})")
     p.add_argument("--pi", type=float, required=True, help="elasto-active coupling Pi = l_e / l_a")
@@ -59,7 +62,12 @@ def main(args) -> None:
     from ..model.simulate import simulate_ladder, trajectory_to_tracks
 
     tracks_format(args.output)  # an unknown output extension fails before any work
-    network = Ladder(args.width, args.length, args.prestretch, spacing=args.spacing)
+    if args.network is not None:
+        from hexbug_tracking.io.network import read_network
+
+        network = read_network(args.network).scaled(args.spacing)
+    else:
+        network = Ladder(args.width, args.length, args.prestretch, spacing=args.spacing)
     long_run = args.steps * network.n_nodes * (args.replicas or 1) > 5e7
     traj = simulate_ladder(network, pi=args.pi, noise=args.noise, dt=args.dt, n_steps=args.steps,
                            save_every=args.save_every, seed=args.seed, integrator=args.integrator,

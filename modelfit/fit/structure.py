@@ -156,7 +156,7 @@ def _prepare(arrays: TrackArrays, network: SpringNetwork):
     if ref is not None:
         u = u - ref.reshape(-1)
     u = np.where(complete[:, None], u, 0.0)
-    return u, pol, complete, ref is not None, frame
+    return u, pol, complete, ref is not None
 
 
 class _Criterion:
@@ -367,7 +367,7 @@ def infer_structure(tracks, *, network: SpringNetwork | None = None, n_blocks: i
     ref_index = names.index(f"{ref_class} stiffness")
     k_ref = terms[ref_index][2]
 
-    u, pol, complete, ref_known, frame = _prepare(arrays, base)
+    u, pol, complete, ref_known = _prepare(arrays, base)
     n_obs = int(complete.sum())
     if n_obs < MIN_FRAMES:
         raise TracksFileError(f"only {n_obs} complete frames (need >= {MIN_FRAMES}): too few to measure the structure")
@@ -474,11 +474,10 @@ def infer_structure(tracks, *, network: SpringNetwork | None = None, n_blocks: i
     table = _mode_table(omega2, omega2_se, modes, ideal_modes)
     verdict = _verdict(table, coefficients, ideal_terms, kappa_e, kappa_ideal, diag, sff)
     diag["coefficients_ideal"] = ideal_terms
-    fit = StructureFit(fitted_net, coefficients, kappa_e, v0_e, omega2, omega2_se, modes, ideal_modes, table,
-                       verdict, diag, _time.perf_counter() - t0,
-                       {"theta": jack, "kappa": kappa_jk, "omega2": omega2_jk})
-    fit.diagnostics["measured_network_representable"] = measured is not None
-    return fit
+    diag["measured_network_representable"] = measured is not None
+    return StructureFit(fitted_net, coefficients, kappa_e, v0_e, omega2, omega2_se, modes, ideal_modes, table,
+                        verdict, diag, _time.perf_counter() - t0,
+                        {"theta": jack, "kappa": kappa_jk, "omega2": omega2_jk})
 
 
 def _estimate(value, se, unit, name) -> Estimate:
