@@ -74,7 +74,7 @@ def test_hexbug_fit_structure_on_the_command_line(tmp_path):
     assert doc["structure"]["used"] == "measured" and doc["structure"]["has_bending"] is True
     bad = subprocess.run([sys.executable, "-m", "modelfit.cli", "fit", str(tracks), "-o", str(tmp_path / "F.json"),
                           "--structure", "measured", "--prestretch", "1.5"], capture_output=True, text=True)
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "ideal ladder only" in bad.stderr
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "drop --prestretch" in bad.stderr
 
 
 @pytest.mark.slow

@@ -56,6 +56,11 @@ def run_fit(args):
 
     from ..fit.pipeline import fit_tracks
 
+    if args.prestretch is not None and args.structure != "ideal":
+        from hexbug_tracking.errors import ParameterError
+
+        raise ParameterError(f"--prestretch sets the ideal ladder's prestretch; --structure {args.structure} fits "
+                             "another structure: drop --prestretch")
     table = read_tracks(args.tracks, width=args.width, length=args.length, prestretch=args.prestretch)
     return fit_tracks(table, budget=args.budget, seed=args.seed, separate_stiffness=args.separate_stiffness,
                       noise_correction=args.noise_correction, exposure=args.exposure, structure=args.structure)
