@@ -1,7 +1,8 @@
 """Tracking speed and accuracy: the whole pipeline vs decoding alone vs a plain trackpy pipeline.
 
 Run:  python benchmarks/bench_track.py [--quick]
-(writes benchmarks/results/track_speed.csv, track_knobs.csv and track_knobs.png)
+(writes benchmarks/results/track_speed.csv, track_knobs.csv, track_knobs.png, track_ring_sizes.csv and
+track_structures.csv)
 
 The video is a camera-like 1920 x 1080 recording of a W = 2, L = 12 ladder (24 nodes) with ground
 truth: drawn by the scene renderer (modelfit.scenes.render) with blur, an illumination gradient, sensor
@@ -25,6 +26,9 @@ Then the accuracy-vs-time curve of the tracker's own knobs on the decoded frames
 rays per ring (``n_angles``), ray-casting passes (``iterations``), reach of the rays
 (``search_px``, the window a ring is looked for in) and downscaling the frames before tracking.
 The 1-minute load average is recorded with each row: on a shared machine times scale with it.
+
+Last, accuracy against ring size (outer radius 8 to 60 px, clean and camera-like frames) and on
+big ladders and frames (W = 6 x L = 30 at 1080p, a 4K frame), frames in memory.
 """
 
 from __future__ import annotations
@@ -211,21 +215,24 @@ def knobs(path, pos, theta, n_frames):
         model = replace(found.attrs["model"], search_px=search_px)
         fit = assign_lattice(found[["x", "y"]].to_numpy(), 2, 12)
         p0 = found[["x", "y"]].to_numpy()[fit.order]
-        tr = SiteTracker(p0, np.full(24, np.nan), model, fit.spacing, n_angles=n_angles, iterations=iterations)
+        tr = SiteTracker(p0, model, fit.spacing, n_angles=n_angles, iterations=iterations)
         grays = [to_gray(f) for f in frames_]
         tr.step(frames_[0], grays[0])  # compile / warm up
         dt = np.inf
         for _ in range(REPEATS):  # best of a few: the machine is shared
-            tr = SiteTracker(p0, np.full(24, np.nan), model, fit.spacing, n_angles=n_angles, iterations=iterations)
+            tr = SiteTracker(p0, model, fit.spacing, n_angles=n_angles, iterations=iterations)
             xs, ys, ts = [], [], []
             t0 = time.perf_counter()
             for f, g in zip(frames_, grays):
                 r = tr.step(f, g)
                 xs.append(r["x"])
                 ys.append(r["y"])
-                ts.append(r["theta"])
+                ts.append(r["phi"])
             dt = min(dt, (time.perf_counter() - t0) / len(frames_))
-        x, y, th = np.array(xs) / scale, np.array(ys) / scale, np.array(ts)
+        # the knobs' accuracy is the body axis' (head and tail are decided over the whole recording)
+        axis = np.array(ts)
+        th = axis + np.pi * (np.cos(axis - theta[:len(frames_)]) < 0)
+        x, y = np.array(xs) / scale, np.array(ys) / scale
         # scaling maps pixel centres: x_full = (x_small + 0.5) / s - 0.5
         if scale != 1.0:
             x = (np.array(xs) + 0.5) / scale - 0.5
@@ -298,7 +305,86 @@ def main(quick: bool = False, outdir=None) -> dict:
         knob = knobs(path, pos, theta, min(n, 30 if quick else 100))
     atomic_write(outdir / "track_knobs.csv", lambda tmp_: knob.to_csv(tmp_, index=False, float_format="%.5g"))
     _plot(knob, speed, outdir / "track_knobs.png", quick)
-    return {"speed": speed, "knobs": knob}
+    print("accuracy vs ring size:", flush=True)
+    sizes = ring_sizes(quick)
+    atomic_write(outdir / "track_ring_sizes.csv", lambda tmp_: sizes.to_csv(tmp_, index=False, float_format="%.5g"))
+    print("big ladders and frames:", flush=True)
+    big = structures(quick)
+    atomic_write(outdir / "track_structures.csv", lambda tmp_: big.to_csv(tmp_, index=False, float_format="%.5g"))
+    return {"speed": speed, "knobs": knob, "ring_sizes": sizes, "structures": big}
+
+
+#: Outer ring radii (pixels) of the accuracy-vs-ring-size curve.
+RING_RADII_PX = (8, 10, 12, 16, 20, 28, 40, 60)
+#: Camera-like imaging of the ring-size and structure rows.
+_CAMERA = [{"type": "gaussian_blur", "sigma_px": 0.8}, {"type": "sensor_noise", "sigma": 3.0}]
+
+
+def _tracked_errors(n_frames, *, width, length, resolution, px_per_cm, effects, seed=5, appearance=None,
+                    ring_radius_px=None):
+    """Position and polarity RMSE, fraction found and frames per second (frames in memory) of one scene."""
+    from _scenes import ladder_video
+
+    from hexbug_tracking.track import track_video
+
+    frames, pos, theta, vis = ladder_video(n_frames=n_frames, width=width, length=length, resolution=resolution,
+                                           px_per_cm=px_per_cm, effects=effects, seed=seed, appearance=appearance)
+    from hexbug_tracking.errors import HexbugError
+
+    t0 = time.perf_counter()
+    # the ring size found automatically, else given (--ring-radius): the rows say which
+    for search, radius in (("automatic", None), ("given radius", ring_radius_px)):
+        try:
+            table = track_video(frames, width=width, length=length, ring_radius_px=radius, progress=False)
+            break
+        except HexbugError as exc:
+            if radius is None and ring_radius_px is not None:
+                continue
+            return {"rmse_px": np.nan, "theta_rmse_deg": np.nan, "found": 0.0, "tracking_fps": np.nan,
+                    "ring_search": f"failed: {type(exc).__name__}"}
+    elapsed = time.perf_counter() - t0
+    t = table.sort_values(["frame", "node"])
+    shape = theta.shape
+    x, y, th = (t[k].to_numpy().reshape(shape) for k in ("x", "y", "theta"))
+    rmse, th_rmse, found = _errors(x, y, th, pos, theta)
+    return {"rmse_px": rmse, "theta_rmse_deg": th_rmse, "found": found, "tracking_fps": n_frames / elapsed,
+            "ring_search": search}
+
+
+def ring_sizes(quick: bool) -> pd.DataFrame:
+    """Accuracy against the rings' outer radius (8 to 60 px), clean and camera-like frames (a 2 x 4 ladder)."""
+    rows = []
+    for r_out in RING_RADII_PX:
+        ppc = r_out / 2.8  # the scene's rings: 2.5 cm inner radius, 0.3 cm wall ...
+        wall_cm = 0.3
+        if wall_cm * ppc < 1.2:  # ... but a wall of at least 1.2 px (the renderer draws no thinner)
+            ppc = (r_out - 1.2) / 2.5
+            wall_cm = 1.2 / ppc
+        span = (6 * 8.5 + 6) * ppc, (2 * 8.5 + 6) * ppc  # ladder plus bars and a margin, cm -> px
+        resolution = [int(2 * np.ceil(max(v, 160) / 2)) for v in span]
+        for name, effects in (("clean", []), ("camera-like", _CAMERA)):
+            row = _tracked_errors(6 if quick else 20, width=2, length=4, resolution=resolution, px_per_cm=ppc,
+                                  effects=effects, appearance={"ring_wall_cm": wall_cm}, ring_radius_px=r_out)
+            rows.append({"r_out_px": r_out, "imaging": name, "resolution": f"{resolution[0]}x{resolution[1]}", **row,
+                         "load_avg_1min": os.getloadavg()[0]})
+            print(f"  r_out {r_out:3d} px {name:>11}: rmse {row['rmse_px']:.4f} px  theta {row['theta_rmse_deg']:.3f} "
+                  f"deg  found {row['found']:.3f} (ring size {row['ring_search']})", flush=True)
+    return pd.DataFrame(rows)
+
+
+def structures(quick: bool) -> pd.DataFrame:
+    """Accuracy and tracking speed of big ladders and big frames (camera-like imaging, frames in memory)."""
+    cases = [("W2 x L12, 1920x1080", 2, 12, (1920, 1080), 15.0), ("W6 x L30, 1920x1080", 6, 30, (1920, 1080), 6.5),
+             ("W2 x L12, 3840x2160", 2, 12, (3840, 2160), 30.0)]
+    rows = []
+    for name, width, length, resolution, ppc in cases:
+        row = _tracked_errors(4 if quick else 20, width=width, length=length, resolution=resolution, px_per_cm=ppc,
+                              effects=_CAMERA)
+        rows.append({"structure": name, "nodes": width * length, "r_out_px": 2.8 * ppc, **row,
+                     "load_avg_1min": os.getloadavg()[0]})
+        print(f"  {name}: rmse {row['rmse_px']:.4f} px  theta {row['theta_rmse_deg']:.3f} deg  found "
+              f"{row['found']:.3f}  {row['tracking_fps']:.1f} frames/s", flush=True)
+    return pd.DataFrame(rows)
 
 
 class _nullcap:

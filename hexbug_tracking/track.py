@@ -28,7 +28,7 @@ from .detect.first_frame import find_rings
 from .detect.measure import measure_rings
 from .detect.rings import N_ANGLES, RingModel, is_black, to_gray
 from .engine import resolve_engine
-from .errors import ParameterError, VideoError
+from .errors import LatticeError, ParameterError, VideoError
 from .io.files import atomic_write
 from .io.metadata import Camera, Metadata, Structure, check_exposure
 from .io.tracks import tracks_from_arrays
@@ -36,6 +36,7 @@ from .io.video import FrameSource, TruncatedVideoError, open_source
 from .lattice import DEFAULT_PRESTRETCH
 from .heading import LOW_CONFIDENCE, resolve_headings
 from .link import SiteTracker, assign_lattice
+from .sites import assign_sites
 from .progress import progress as progress_bar
 
 __all__ = ["track_video", "summarize", "DEFAULT_CHUNK"]
@@ -109,12 +110,14 @@ def _parse_roi(roi):
     return vals
 
 
-def _check_options(source, width, length, first, last, chunk, contrast, n_angles):
+def _check_options(source, width, length, network, first, last, chunk, contrast, n_angles):
     if n_angles < 16:
         raise ParameterError(f"--rays must be at least 16 (rays cast per ring), got {n_angles}")
-    for name, v in (("width", width), ("length", length)):
+    if network is not None and (width is not None or length is not None):
+        raise ParameterError("give either --width and --length (a W x L ladder) or --network, not both")
+    for name, v in (("width", width), ("length", length)) if network is None else ():
         if not isinstance(v, (int, np.integer)) or v < 1:
-            raise ParameterError(f"--{name} must be a positive integer, got {v!r}")
+            raise ParameterError(f"--{name} must be a positive integer (or give --network), got {v!r}")
     if contrast not in ("auto", "dark", "light"):
         raise ParameterError(f"--contrast must be auto, dark or light, got {contrast!r}")
     n = len(source)
@@ -195,7 +198,8 @@ def summarize(table: pd.DataFrame, *, elapsed: float | None = None) -> dict:
     return out
 
 
-def track_video(source, *, width: int, length: int, ring_radius_px: float | None = None, contrast: str = "auto",
+def track_video(source, *, width: int | None = None, length: int | None = None, network=None,
+                ring_radius_px: float | None = None, contrast: str = "auto",
                 roi=None, marker_color=None, first: int = 0, last: int | None = None, chunk: int = DEFAULT_CHUNK,
                 resume_dir=None, progress: bool = True, fps: float | None = None, n_angles: int = N_ANGLES,
                 iterations: int = 1, prestretch: float = DEFAULT_PRESTRETCH, exposure: float | None = None,
@@ -207,7 +211,11 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     source : path, (T, H, W, 3) uint8 array or FrameSource
         A video file (anything OpenCV's FFmpeg reads) or a folder of images.
     width, length : int
-        W rows and L columns of free nodes.
+        W rows and L columns of free nodes of the filmed ladder ...
+    network : SpringNetwork, optional
+        ... or the filmed network (e.g. :func:`~hexbug_tracking.io.network.read_network` of a
+        network file, a triangular patch): its rings are assigned to its sites by
+        :func:`~hexbug_tracking.sites.assign_sites`, and the metadata names it.
     ring_radius_px : float, optional
         Outer ring radius (pixels) if known; found automatically otherwise.
     contrast : {"auto", "dark", "light"}
@@ -279,13 +287,16 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
     t_start = time.perf_counter()
     src = open_source(source, fps=fps)
     try:
-        _check_options(src, width, length, first, last, chunk, contrast, n_angles)
+        _check_options(src, width, length, network, first, last, chunk, contrast, n_angles)
+        structure = (Structure(int(width), int(length), float(prestretch)) if network is None
+                     else Structure.from_network(network))
         roi = _parse_roi(roi)
         marker_bgr = parse_color(marker_color)
         fps_ = float(src.fps)
-        n = width * length
+        n = structure.n_nodes
         last_ = len(src) - 1 if last is None else min(int(last), len(src) - 1)
-        opts = {"width": int(width), "length": int(length), "ring_radius_px": ring_radius_px, "contrast": contrast,
+        opts = {"width": structure.width, "length": structure.length, "network": structure.name,
+                "ring_radius_px": ring_radius_px, "contrast": contrast,
                 "roi": roi, "marker_color": marker_bgr, "first": int(first), "last": last_, "chunk": int(chunk),
                 "n_angles": int(n_angles), "iterations": int(iterations)}
         resume = Path(resume_dir) if resume_dir is not None else None
@@ -319,7 +330,7 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
         bar = progress_bar(total=n_total, desc="hexbug track", disable=None if progress else True)
         bar.update(start - int(first))
         next_frame = start
-        finish = dict(src=src, fps=fps_, structure=Structure(int(width), int(length), float(prestretch)), opts=opts,
+        finish = dict(src=src, fps=fps_, structure=structure, opts=opts,
                       t_start=t_start, exposure=check_exposure(exposure))
         learning = [] if tracker is None else None  # (record, frame) of the first frames, to learn markers on
         try:
@@ -328,8 +339,9 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
                     if is_black(frame):
                         records.append(_nan_record(i, src.frame_time(i), n))
                     else:
-                        tracker, model, lattice_info = _initialise(frame, src, width, length, ring_radius_px,
-                                                                   contrast, roi, n_angles, iterations, engine)
+                        tracker, model, lattice_info = _initialise(frame, src, structure, network is not None,
+                                                                   ring_radius_px, contrast, roi, n_angles, iterations,
+                                                                   engine)
                         if resume is not None:
                             _write_manifest(resume, src, opts, model, lattice_info, start_frame=int(first))
                 if tracker is not None:
@@ -371,18 +383,24 @@ def track_video(source, *, width: int, length: int, ring_radius_px: float | None
             src.close()
 
 
-def _initialise(frame, src, width, length, ring_radius_px, contrast, roi, n_angles, iterations, engine):
-    found = find_rings(frame, n_expected=width * length, ring_radius_px=ring_radius_px, contrast=contrast, roi=roi,
-                       source=str(src.path))
+def _initialise(frame, src, structure, by_sites, ring_radius_px, contrast, roi, n_angles, iterations, engine):
+    found = find_rings(frame, n_expected=structure.n_nodes, ring_radius_px=ring_radius_px, contrast=contrast,
+                       roi=roi, source=str(src.path))
     model = found.attrs["model"]
     centres = found[["x", "y"]].to_numpy(float)
-    fit = assign_lattice(centres, width, length, source=str(src.path))
-    pos = centres[fit.order]
-    radii = found[["r_in", "r_out"]].to_numpy(float)[fit.order]
-    tracker = SiteTracker(pos, model, fit.spacing, radii=radii, n_angles=n_angles, iterations=iterations,
-                          engine=engine)
-    info = {"first_frame_positions": pos.tolist(), "spacing_px": fit.spacing,
-            "lattice_angle_deg": float(np.degrees(fit.angle))}
+    if by_sites:  # any network: its rest sites fitted to the rings
+        if len(centres) != structure.n_nodes:
+            raise LatticeError(f"{src.path}: found {len(centres)} rings, expected the {structure.n_nodes} nodes of "
+                               f"the {structure.name}; check --network, --roi or --ring-radius")
+        fit = assign_sites(centres, structure.network())
+        order, spacing, angle = fit.order, fit.spacing, fit.rotation_deg
+    else:
+        fit = assign_lattice(centres, structure.width, structure.length, source=str(src.path))
+        order, spacing, angle = fit.order, fit.spacing, float(np.degrees(fit.angle))
+    pos = centres[order]
+    radii = found[["r_in", "r_out"]].to_numpy(float)[order]
+    tracker = SiteTracker(pos, model, spacing, radii=radii, n_angles=n_angles, iterations=iterations, engine=engine)
+    info = {"first_frame_positions": pos.tolist(), "spacing_px": spacing, "lattice_angle_deg": angle}
     return tracker, model, info
 
 

@@ -25,22 +25,23 @@ _STEPS_PER_FRAME = 120
 
 def ladder_video(*, width=2, length=12, n_frames=8, resolution=(1280, 720), px_per_cm=10.0, rotation_deg=0.0,
                  contrast="light_on_dark", effects=(), seed=0, amplitude_px=4.0, turn_rate=0.15,
-                 appearance=None, offset_px=(0.0, 0.0), spacing_cm=8.5, return_video=False):
+                 appearance=None, offset_px=(0.0, 0.0), spacing_cm=8.5, return_video=False, structure=None):
     """Frames (T, H, W, 3) uint8, true centres (T, N, 2) px, true theta (T, N) rad, visible (T, N) bool.
 
     The motion is analytic: node ``i`` at ``reference + amplitude_px * sin(2 pi f t + phase)`` (t in
     frames, f of 0.01-0.06 cycles per frame) and heading ``theta0 + omega t`` (omega ~ N(0,
     turn_rate) rad per frame). With ``return_video`` the SceneVideo comes fifth (its ``truth()``
-    has ``edge_visible``).
+    has ``edge_visible``). ``structure`` replaces the scene's ``[structure]`` table (e.g.
+    ``{"network": "triangular", "side": 3}``; ``width`` and ``length`` are then not used).
     """
-    raw = {"structure": {"width": width, "length": length},
+    raw = {"structure": {"width": width, "length": length} if structure is None else dict(structure),
            "camera": {"resolution": list(resolution), "px_per_cm": px_per_cm, "rotation_deg": rotation_deg,
                       "offset_px": list(offset_px), "seed": seed, "lattice_spacing_cm": spacing_cm},
            "appearance": {"contrast": contrast, **(appearance or {})},
            "effects": [dict(e) for e in effects]}
     scene = parse_scene(raw, source="test")
     cam = camera_mapping(scene)
-    n = width * length
+    n = len(cam.reference_px)
     rng = np.random.default_rng(seed)
     freq = rng.uniform(0.01, 0.06, (n, 2))  # cycles per frame: periods of 0.5-3 s at 30 frames/s
     phase = rng.uniform(0, 2 * np.pi, (n, 2))

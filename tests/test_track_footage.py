@@ -227,3 +227,45 @@ def test_big_ladders_big_frames_and_ring_sizes(case):
         for effects, (target_px, target_deg) in (([], (0.02, 0.5)), (CAMERA, (0.05, 1.0))):
             rmse, theta_rmse, worst = _track_scores(width, length, resolution, ppc, 10, effects)
             assert rmse < target_px and theta_rmse < target_deg and worst < 90, (width, length, resolution, effects)
+
+
+@pytest.mark.parametrize("effects", [[], CAMERA], ids=["clean", "camera"])
+def test_triangular_patch_tracked_on_its_own_sites(effects):
+    from modelfit.scenes.scene import scene_network
+
+    frames, pos, theta, vis, video = ladder_video(n_frames=10, structure={"network": "triangular", "side": 3},
+                                                  resolution=(800, 640), px_per_cm=7.0, seed=2, rotation_deg=12.0,
+                                                  effects=effects, return_video=True)
+    table = track_video(frames, network=scene_network(video.scene), progress=False)
+    meta = tracks_metadata(table)
+    assert meta.structure.name.startswith("triangular patch of 19 nodes")
+    assert meta.summary["lattice_angle_deg"] == pytest.approx(12.0, abs=0.5)
+    err = np.hypot(_pivot(table, "x") - pos[..., 0], _pivot(table, "y") - pos[..., 1])  # node i at node i's truth
+    dth = np.degrees(np.abs(np.angle(np.exp(1j * (_pivot(table, "theta") - theta)))))
+    assert np.sqrt(np.mean(err ** 2)) < (0.05 if effects else 0.02) and np.sqrt(np.mean(dth ** 2)) < 0.5
+    assert dth.max() < 90
+
+
+def test_track_network_file_from_the_command_line(tmp_path, capsys):
+    from _scenes import write_folder
+
+    from hexbug_tracking.io.network import write_network
+    from hexbug_tracking.io.tracks import read_tracks
+    from hexbug_tracking.networks import TriangularLattice
+    from modelfit.cli import main as hexbug
+    from modelfit.scenes.scene import scene_network
+
+    frames, pos, theta, vis, video = ladder_video(n_frames=4, structure={"network": "triangular", "side": 3},
+                                                  resolution=(800, 640), px_per_cm=7.0, seed=3, return_video=True)
+    folder = write_folder(frames, tmp_path / "frames")
+    net = write_network(scene_network(video.scene), tmp_path / "patch.toml")
+    out = tmp_path / "t.parquet"
+    assert hexbug(["track", str(folder), "--network", str(net), "-o", str(out), "--quiet"]) == 0
+    table = read_tracks(out)
+    assert np.sqrt(np.nanmean((_pivot(table, "x") - pos[..., 0]) ** 2)) < 0.05
+    assert hexbug(["track", str(folder), "--network", str(net), "--width", "2", "--length", "4", "-o", str(out)]) == 2
+    assert "either --width and --length" in capsys.readouterr().err
+    write_network(TriangularLattice(4), tmp_path / "big.toml")
+    assert hexbug(["track", str(folder), "--network", str(tmp_path / "big.toml"), "-o", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "found 19 rings, expected the 37 nodes" in err[0]

@@ -6,11 +6,12 @@ from pathlib import Path
 
 NAME = "track"
 HELP = "track ring centres and Hexbug polarities in a video"
-DESCRIPTION = ("Track an active-ladder video: find the W x L rings (size, contrast and marker colour automatic), "
-               "assign lattice sites (row 0 / col 0 top-left in the image), follow every ring to sub-pixel accuracy "
-               "and every Hexbug's polarity (tail-to-head angle), and write the tracks table (one row per frame and "
-               "node, NaN where a node is hidden). Input: a video file (mp4, avi, mkv, ...) or a folder of PNG/TIFF "
-               "images. Work is kept in OUTPUT.partial/ chunk by chunk; --resume continues an interrupted run.")
+DESCRIPTION = ("Track an active-ladder video: find the W x L rings (size, contrast and markers automatic; or the "
+               "rings of any --network), assign lattice sites (row 0 / col 0 top-left in the image), follow every "
+               "ring to sub-pixel accuracy and every Hexbug's polarity (tail-to-head angle), and write the tracks "
+               "table (one row per frame and node, NaN where a node is hidden). Input: a video file (mp4, avi, mkv, "
+               "...) or a folder of PNG/TIFF images. Work is kept in OUTPUT.partial/ chunk by chunk; --resume "
+               "continues an interrupted run.")
 
 
 def add_arguments(p) -> None:
@@ -19,8 +20,11 @@ def add_arguments(p) -> None:
     from ..track import DEFAULT_CHUNK
 
     p.add_argument("video", type=Path, help="video file or folder of images")
-    p.add_argument("--width", type=int, required=True, help="number of rows W of the ladder")
-    p.add_argument("--length", type=int, required=True, help="number of free columns L")
+    p.add_argument("--width", type=int, default=None, help="number of rows W of the ladder")
+    p.add_argument("--length", type=int, default=None, help="number of free columns L")
+    p.add_argument("--network", type=Path, default=None, metavar="FILE",
+                   help="the filmed spring network (a network file, TOML or JSON: docs/architecture.md), instead "
+                        "of --width/--length; its rings are assigned to its sites")
     p.add_argument("-o", "--output", type=Path, required=True, help="tracks table, .parquet or .csv")
     p.add_argument("--prestretch", type=float, default=DEFAULT_PRESTRETCH,
                    help=f"prestretch of the filmed ladder, written to the metadata (default {DEFAULT_PRESTRETCH})")
@@ -64,17 +68,20 @@ def main(args) -> None:
 
     from ..annotate import annotate_video
     from ..errors import VideoError
+    from ..io.network import read_network
     from ..io.tracks import tracks_format, tracks_metadata, write_tracks
     from ..io.video import TruncatedVideoError
     from ..track import track_video
 
     tracks_format(args.output)  # an unknown output extension fails before any work
-    floor = _floor_step(args)  # so does a bad camera file
+    floor = _floor_step(args)  # so does a bad camera file ...
+    network = read_network(args.network) if args.network is not None else None  # ... or network file
     partial = args.output.with_name(args.output.name + ".partial")
     if not args.resume and partial.exists():
         shutil.rmtree(partial)
     try:
-        table = track_video(args.video, width=args.width, length=args.length, ring_radius_px=args.ring_radius,
+        table = track_video(args.video, width=args.width, length=args.length, network=network,
+                            ring_radius_px=args.ring_radius,
                             contrast=args.contrast, roi=args.roi, marker_color=args.marker_color, first=args.first,
                             last=args.last, chunk=args.chunk, resume_dir=partial, progress=not args.quiet,
                             fps=args.fps, n_angles=args.rays, prestretch=args.prestretch, exposure=args.exposure)

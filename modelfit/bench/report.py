@@ -349,6 +349,29 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
             "", f"Default on the front: position {'yes' if on[0] else 'no'}, polarity {'yes' if on[1] else 'no'}.",
             "", f"![tracker Pareto](report/{figs[0]})", "", "Whole pipelines:", "", markdown_table(sp), "",
             "Knobs:", "", markdown_table(kn)]
+    if (d / "track_ring_sizes.csv").exists():
+        sizes = pd.read_csv(d / "track_ring_sizes.csv")
+        fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
+        for ax, col, what, unit, target in ((axes[0], "rmse_px", "position", "px", 0.02),
+                                            (axes[1], "theta_rmse_deg", "polarity", "deg", 0.5)):
+            for k, (name, sub) in enumerate(sizes.groupby("imaging", sort=False)):
+                ax.plot(sub.r_out_px, sub[col], "o-", color=f"C{k}", label=name)
+            ax.axhline(target, color="0.5", ls="--", lw=1, label=f"clean-frame target {target:g} {unit}")
+            ax.set(xscale="log", yscale="log", xlabel="outer ring radius (px)", ylabel=f"{what} RMSE ({unit})")
+            ax.legend(fontsize=7)
+        fig.suptitle("Tracker accuracy against ring size (2 x 4 ladder, frames in memory; no point: no ring found)"
+                     + (" [quick]" if quick else ""), fontsize=9)
+        figs.append(_save(fig, figdir / "track_ring_sizes.png", stamp))
+        found = sizes[sizes.found > 0]
+        if len(found):
+            head["tracker: smallest outer ring radius tracked (px)"] = float(found.r_out_px.min())
+        text += ["", "Accuracy against the rings' outer radius (`ring_sizes` in `bench_track.py`; a wall of at least "
+                 "1.2 px; `ring_search` says whether the ring size was found automatically or had to be given):",
+                 "", f"![ring sizes](report/{figs[-1]})", "", markdown_table(sizes)]
+    if (d / "track_structures.csv").exists():
+        big = pd.read_csv(d / "track_structures.csv")
+        text += ["", "Big ladders and frames (camera-like imaging, frames in memory, `structures` in "
+                 "`bench_track.py`):", "", markdown_table(big)]
     return "\n".join(text), head, figs
 
 
