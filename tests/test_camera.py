@@ -389,8 +389,8 @@ def test_first_frame_search_finds_every_ring_when_sizes_vary_by_20_percent():
     """A wide lens (90 deg) tilted by 13 deg along the ladder: the near rings look 20 % larger than the
     median ring, the far ones 17 % smaller; each is found, with its own radii."""
     scene = parse_scene({"structure": {"width": 2, "length": 14}, "dynamics": {"duration": 5.0, "burn_in": 0.0},
-                         "camera": {"tilt_deg": 13.0, "tilt_axis_deg": 90.0, "focal_px": 640.0, "px_per_cm": 7.0},
-                         "appearance": {"ring_wall_cm": 0.35}}, source="test")
+                         "camera": {"tilt_deg": 13.0, "tilt_axis_deg": 90.0, "focal_px": 640.0, "px_per_cm": 7.0}},
+                        source="test")
     video, _ = scene_video(scene)
     truth = video.truth()
     t0 = truth[truth["frame"] == 0]

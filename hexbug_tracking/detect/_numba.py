@@ -720,6 +720,7 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
         n_keep = n0 = n1 = 0
         sr = 0.0
         a00 = a01 = a11 = a0o = a1o = a0i = a1i = 0.0
+        hcc = hcs = hss = hrc = hrs = 0.0  # sums for the residuals' second harmonic (an elliptical image)
         for a in range(n_ang):
             used[a] = False
         for k in range(count):
@@ -742,6 +743,12 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
                     a1i += j1
                 rr = rho - (r_out if pe[k] == 0 else r_in)
                 sr += rr * rr
+                c2, s2 = j0 * j0 - j1 * j1, 2 * j0 * j1
+                hcc += c2 * c2
+                hcs += c2 * s2
+                hss += s2 * s2
+                hrc += rr * c2
+                hrs += rr * s2
         if n_keep < MIN_POINT_FRACTION * 2 * n_ang:
             continue
         gap, gap_start = _largest_gap(used, n_ang)
@@ -752,7 +759,10 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
                 or min(n0, n1) < 0.2 * n_ang):
             continue
         rms = math.sqrt(sr / n_keep)
-        if rms > 0.3 + 0.25 * wall or pmax < MIN_CONTRAST_FRACTION * contrast0:
+        # a thin wall: the residuals' scatter once an ellipse (a tilted camera's view) is taken out
+        det2 = hcc * hss - hcs * hcs
+        sr_wall = sr - ((hss * hrc - hcs * hrs) * hrc + (hcc * hrs - hcs * hrc) * hrs) / det2 if det2 > 0 else sr
+        if math.sqrt(max(sr_wall, 0.0) / n_keep) > 0.3 + 0.25 * wall or pmax < MIN_CONTRAST_FRACTION * contrast0:
             continue
         # centre covariance: residual variance times the centre block of the inverse normal matrix (with
         # the radii free, their Schur complement), the points counted no denser than one per pixel of edge

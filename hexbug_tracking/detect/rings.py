@@ -306,9 +306,12 @@ def _refine_one(gray, cx, cy, model, n_angles, iterations):
     dx, dy, ek = x[keep] - cx, y[keep] - cy, e[keep]
     rho = np.maximum(np.hypot(dx, dy), 1e-9)
     res = rho - np.where(ek == 0, r_out, r_in)
-    # a real ring: a thin circular wall (small residuals) whose median profile has the ring's contrast
+    # a real ring: a thin wall (small residuals once an ellipse, a tilted camera's view, is taken out)
+    # whose median profile has the ring's contrast
     rms = float(np.sqrt(np.mean(res ** 2)))
-    if rms > 0.3 + 0.25 * model.wall or profile.max() < MIN_CONTRAST_FRACTION * model.contrast:
+    harmonic = np.column_stack([(dx * dx - dy * dy) / rho ** 2, 2 * dx * dy / rho ** 2])
+    wall = res - harmonic @ np.linalg.lstsq(harmonic, res, rcond=None)[0]
+    if np.sqrt(np.mean(wall ** 2)) > 0.3 + 0.25 * model.wall or profile.max() < MIN_CONTRAST_FRACTION * model.contrast:
         return out
     # centre covariance: residual variance times the centre block of the inverse normal matrix (radii
     # free: their Schur complement), the points counted no denser than one per pixel of edge
