@@ -19,7 +19,8 @@ its regressors (the polarities) are measured, so least squares on the exact resp
   exact response of each mode to the measured polarities, first-order hold between frames, the
   reference and the initial transient as nuisances, ``v0`` profiled) is evaluated in that basis. It
   is the residual sum of squares of the positions, whatever the basis. Minimized over ``theta``
-  (bounded quasi-Newton, then Newton steps on a finite-difference Hessian), bending coefficients
+  (from the better of two starts, the ideal network at its own kappa and an equation-error least-squares
+  fit, by damped Newton steps on a finite-difference Hessian), bending coefficients
   ``>= 0``, ``kappa M`` positive definite.
 * **Units.** Only ``kappa M`` is identified. ``kappa`` is the stiffness coefficient of the reference
   class (the longitudinal springs, ``"row"``, of a ladder; the first class otherwise) divided by its
