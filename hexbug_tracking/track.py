@@ -32,7 +32,7 @@ from .errors import LatticeError, ParameterError, VideoError
 from .io.files import atomic_write
 from .io.metadata import Camera, Metadata, Structure, check_exposure
 from .io.tracks import tracks_from_arrays
-from .io.video import FrameSource, TruncatedVideoError, open_source
+from .io.video import FrameSource, PlanarFrame, TruncatedVideoError, VideoFile, open_source
 from .lattice import DEFAULT_PRESTRETCH
 from .heading import LOW_CONFIDENCE, resolve_headings
 from .link import SiteTracker, assign_lattice
@@ -58,17 +58,23 @@ def _prefetch_depth(shape) -> int:
 def _prefetch(source: FrameSource, first: int, last: int, depth: int, gray: bool = True):
     """Yield (i, frame, gray) from a background thread that decodes (and converts to grey levels).
 
-    With ``gray=False`` the grey item is None for uint8 BGR frames: the compiled ring kernel reads
-    grey levels from the few colour pixels it samples, so the whole-frame conversion is skipped.
-    The reader's error (e.g. a truncated file) is re-raised in order, after the frames before it.
+    A video file's frames come as :class:`~hexbug_tracking.io.video.PlanarFrame` (PyAV, no conversion
+    to BGR; grey levels are their luma). With ``gray=False`` the grey item is None for uint8 BGR
+    frames: the compiled ring kernel reads grey levels from the few colour pixels it samples, so the
+    whole-frame conversion is skipped. The reader's error (e.g. a truncated file) is re-raised in
+    order, after the frames before it.
     """
     q: queue.Queue = queue.Queue(maxsize=depth)
     stop = threading.Event()
 
     def work():
         try:
-            for i, frame in source.frames(first, last):
-                g = to_gray(frame) if gray or not (frame.ndim == 3 and frame.dtype == np.uint8) else None
+            frames = source.planes(first, last) if isinstance(source, VideoFile) else source.frames(first, last)
+            for i, frame in frames:
+                if isinstance(frame, PlanarFrame):
+                    g = frame.y
+                else:
+                    g = to_gray(frame) if gray or not (frame.ndim == 3 and frame.dtype == np.uint8) else None
                 item = (i, frame, g)
                 while not stop.is_set():
                     try:
@@ -413,8 +419,10 @@ def _learn_markers(tracker, learning, records, marker_bgr):
     col = {k: 2 + j for j, k in enumerate(_MEASURED)}
     centres = np.array([np.column_stack([records[r][col["x"]], records[r][col["y"]]]) for r, _ in learning])
     axes = np.array([records[r][col["phi"]] for r, _ in learning])
-    frames = [f for _, f in learning]
-    markers = learn_markers(frames, centres, tracker.radii, axes, colour=marker_bgr)
+    planar = isinstance(learning[0][1], PlanarFrame)  # then markers are learned (and given) in Y, U, V
+    frames = [f.full() if planar else f for _, f in learning]
+    colour = learning[0][1].colour(marker_bgr) if planar and marker_bgr is not None else marker_bgr
+    markers = learn_markers(frames, centres, tracker.radii, axes, colour=colour)
     weights = []
     for (r, frame), c in zip(learning, centres):
         res = measure_rings(frame, None, c, tracker.model, radii=tracker.radii, markers=markers,

@@ -315,10 +315,11 @@ def test_cli_resume_after_interruption(tmp_path, capsys):
     out = tmp_path / "t.parquet"
 
     class Stop(VideoFile):
-        def get_frame(self, i):
-            if i == 8:
-                raise KeyboardInterrupt
-            return super().get_frame(i)
+        def planes(self, first=0, last=None):
+            for i, frame in super().planes(first, last):
+                if i == 8:
+                    raise KeyboardInterrupt
+                yield i, frame
 
     with pytest.raises(KeyboardInterrupt):
         track_video(Stop(path), width=2, length=4, chunk=3, resume_dir=tmp_path / "t.parquet.partial",

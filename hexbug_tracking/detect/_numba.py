@@ -13,6 +13,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ..io.video import PlanarFrame
+
 from .rings import (
     BODY_LEVEL_QUANTILE,
     BODY_THRESHOLD,
@@ -31,9 +33,12 @@ from .rings import (
     QUANTIZATION_VARIANCE,
     RAY_STEP_PX,
     RECAST_PX,
+    polarity_stride,
 )
 
 __all__ = ["measure_rings_numba"]
+
+_polarity_stride = nb.njit(polarity_stride)
 
 _N_OUT = len(MEASURED_KEYS)
 
@@ -452,14 +457,6 @@ def _fit(px, py, pe, n, cx, cy, r_out, r_in, keep, fix_radii):
 
 
 @nb.njit(cache=True, nogil=True)
-def _colour(bgr, has_colour, g, y, x, ch):
-    """Channel ``ch`` of pixel (y, x): BGR when the frame has colour, else the grey level."""
-    if has_colour:
-        return float(bgr[y, x, ch])
-    return _px(g, y, x)
-
-
-@nb.njit(cache=True, nogil=True)
 def _reaches_inside(samples, n_ch, n_samples, floor_c, level, hidden_start, hidden, cx, cy, r_f, w, h):
     """True when the part of the edge hidden (the arc ``hidden_start`` .. ``+ hidden``, radians)
     reaches inside the ring: two or more floor-circle pixels in that sector off the floor colour."""
@@ -483,13 +480,14 @@ def _reaches_inside(samples, n_ch, n_samples, floor_c, level, hidden_start, hidd
 
 
 @nb.njit(cache=True, nogil=True)
-def _polarity(bgr, has_colour, g, cx, cy, r_in, marker, tol, has_marker, hidden_start, hidden, dist, sel, offx, offy,
-              out):
+def _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in, marker, tol, has_marker, hidden_start, hidden, dist, sel, offx,
+              offy, out):
     """Body axis, centroid, marker and their quality of one Hexbug into ``out`` (the numpy reference is
     :func:`hexbug_tracking.detect.rings._polarity_one`); ``dist``, ``sel``, ``offx``, ``offy`` are
-    scratch arrays as long as the disc's bounding box."""
-    h, w = g.shape[0], g.shape[1]
-    n_ch = 3 if has_colour else 1
+    scratch arrays as long as the disc's bounding box. The colour is three planes (:func:`_channels`):
+    pixel (y, x) has ``c0[y, x]``, ``c1[y >> s1, x >> s1]``, ``c2[y >> s2, x >> s2]``, the first ``n_ch``
+    of which are real (a grey frame: one), read without a branch."""
+    h, w = c0.shape[0], c0.shape[1]
     # the floor inside the ring: per-channel median and scatter of a circle of pixels just inside the wall
     r_f = r_in - max(FLOOR_INSET_PX, FLOOR_INSET * r_in)
     samples = np.empty((3, FLOOR_SAMPLES))
@@ -498,8 +496,10 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, marker, tol, has_marker, hidden_
         a = 2 * math.pi * k / FLOOR_SAMPLES
         x, y = math.floor(cx + r_f * math.cos(a) + 0.5), math.floor(cy + r_f * math.sin(a) + 0.5)
         if 0 <= x < w and 0 <= y < h:
-            for ch in range(n_ch):
-                samples[ch, n_s] = _colour(bgr, has_colour, g, int(y), int(x), ch)
+            yi, xi = int(y), int(x)
+            samples[0, n_s] = c0[yi, xi]
+            samples[1, n_s] = c1[yi >> s1, xi >> s1]
+            samples[2, n_s] = c2[yi >> s2, xi >> s2]
             n_s += 1
     if n_s < FLOOR_SAMPLES // 2:
         return
@@ -520,32 +520,29 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, marker, tol, has_marker, hidden_
     nx, ny = x1 - x0 + 1, y1 - y0 + 1
     if nx <= 0 or ny <= 0:
         return
-    colour = has_marker and has_colour
+    colour = has_marker and n_ch == 3
     # one pass over the disc: each pixel's colour distance from the floor and offset, kept in the
     # scratch arrays (the distances twice: ``sel`` is reordered by the quantile), and the marker sums
     tol2 = (tol * (1.0 + 1e-6)) ** 2
     n_in = 0
     s = msx = msy = 0.0
-    for j in range(ny):
+    stride = _polarity_stride(r_in)
+    for j in range(0, ny, stride):
         dy = y0 + j - cy
-        for i in range(nx):
+        for i in range(0, nx, stride):
             dx = x0 + i - cx
             if dx * dx + dy * dy < r_lim * r_lim:
-                d2 = 0.0
-                for ch in range(n_ch):
-                    dd = _colour(bgr, has_colour, g, y0 + j, x0 + i, ch) - floor_c[ch]
-                    d2 += dd * dd
-                v = math.sqrt(d2)
-                dist[n_in] = v
-                sel[n_in] = v
+                yi, xi = y0 + j, x0 + i
+                a0, a1, a2 = float(c0[yi, xi]), float(c1[yi >> s1, xi >> s1]), float(c2[yi >> s2, xi >> s2])
+                d = math.sqrt((a0 - floor_c[0]) ** 2 + (a1 - floor_c[1]) ** 2 + (a2 - floor_c[2]) ** 2)
+                dist[n_in] = d
+                sel[n_in] = d
                 offx[n_in] = dx
                 offy[n_in] = dy
                 n_in += 1
                 if colour:
-                    d2 = 0.0
-                    for ch in range(3):
-                        dd = np.float32(bgr[y0 + j, x0 + i, ch]) - np.float32(marker[ch])
-                        d2 += dd * dd
+                    d2 = ((np.float32(a0) - np.float32(marker[0])) ** 2 + (np.float32(a1) - np.float32(marker[1])) ** 2
+                          + (np.float32(a2) - np.float32(marker[2])) ** 2)
                     if d2 < tol2:  # (cheap pre-test, a little wider than mw > 0: same sums, fewer roots)
                         mw = 1.0 - math.sqrt(d2) / tol
                         if mw > 0:
@@ -599,7 +596,7 @@ def _polarity(bgr, has_colour, g, cx, cy, r_in, marker, tol, has_marker, hidden_
     out[14] = math.hypot(a, c) / max(m20 + m02, 1e-12)
     out[16] = math.sqrt(noise2 * sens)
     if colour:
-        out[13] = s
+        out[13] = s * stride * stride  # in pixels of the frame
         if s > 0:
             out[11] = msx / s
             out[12] = msy / s
@@ -654,7 +651,7 @@ def _touch(g, cx, cy, reach):
 
 
 @nb.njit(cache=True, nogil=True)
-def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, search_px, n_ang, iterations,
+def _measure_all(g, c0, c1, c2, s1, s2, n_ch, centres, radii, sign, contrast0, floor, search_px, n_ang, iterations,
                  polarity, markers, tols):
     n = centres.shape[0]
     out = np.full((n, _N_OUT), np.nan)
@@ -743,12 +740,12 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
                     a1i += j1
                 rr = rho - (r_out if pe[k] == 0 else r_in)
                 sr += rr * rr
-                c2, s2 = j0 * j0 - j1 * j1, 2 * j0 * j1
-                hcc += c2 * c2
-                hcs += c2 * s2
-                hss += s2 * s2
-                hrc += rr * c2
-                hrs += rr * s2
+                cos2, sin2 = j0 * j0 - j1 * j1, 2 * j0 * j1  # cos and sin of twice the ray's angle
+                hcc += cos2 * cos2
+                hcs += cos2 * sin2
+                hss += sin2 * sin2
+                hrc += rr * cos2
+                hrs += rr * sin2
         if n_keep < MIN_POINT_FRACTION * 2 * n_ang:
             continue
         gap, gap_start = _largest_gap(used, n_ang)
@@ -791,30 +788,43 @@ def _measure_all(bgr, has_colour, g, centres, radii, sign, contrast0, floor, sea
             if len(dist) < side * side:
                 dist, sel = np.empty(side * side), np.empty(side * side)
                 offx, offy = np.empty(side * side), np.empty(side * side)
-            _polarity(bgr, has_colour, g, cx, cy, r_in0, markers[i], tols[i], tols[i] > 0, gap_start, hidden, dist, sel,
-                      offx, offy, out[i])
+            _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in0, markers[i], tols[i], tols[i] > 0, gap_start, hidden, dist,
+                      sel, offx, offy, out[i])
     return out, sink
+
+
+def _channels(frame, gray):
+    """The colour planes (c0, c1, c2), their chroma shifts (s1, s2) and the number of real channels
+    for the polarity kernel: B, G, R of a BGR frame (strided views), Y, U, V of a PlanarFrame, or the grey
+    levels alone (two all-zero 1 x 1 planes, shift 30: every pixel reads them)."""
+    if isinstance(frame, PlanarFrame):
+        return frame.y, frame.u, frame.v, 1, 1, 3
+    if frame is not None and np.ndim(frame) == 3:
+        return frame[:, :, 0], frame[:, :, 1], frame[:, :, 2], 0, 0, 3
+    zero = np.zeros((1, 1), gray.dtype)
+    return gray, zero, zero, 30, 30, 1
 
 
 def measure_rings_numba(frame, gray, centres, radii, model, markers, n_angles, iterations, polarity):
     """Same contract as :func:`hexbug_tracking.detect.rings.measure_rings_numpy`.
 
-    ``gray`` may be None for a uint8 BGR ``frame``: the kernel then reads grey levels straight from
-    the colour pixels it samples (identical to ``cv2.cvtColor(frame, COLOR_BGR2GRAY)``), which spares
-    converting the whole frame.
+    ``frame`` may be a :class:`~hexbug_tracking.io.video.PlanarFrame` (the rings on its luma, colours
+    on its planes), and ``gray`` None for a uint8 BGR ``frame``: the kernel then reads grey levels
+    straight from the colour pixels it samples (identical to ``cv2.cvtColor(frame, COLOR_BGR2GRAY)``),
+    which spares converting the whole frame.
     """
-    has_colour = frame is not None and np.ndim(frame) == 3
-    bgr = np.ascontiguousarray(frame) if has_colour else np.zeros((1, 1, 3), np.uint8)
-    if bgr.dtype != np.uint8:
-        bgr = np.clip(bgr, 0, 255).astype(np.uint8)
-    if gray is None:
-        if not (has_colour and frame.dtype == np.uint8 and frame.shape[2] == 3):
+    if isinstance(frame, PlanarFrame):
+        img = frame.y[:, :, None]
+    elif gray is None:
+        if not (frame is not None and np.ndim(frame) == 3 and frame.dtype == np.uint8 and frame.shape[2] == 3):
             raise ValueError("measure_rings_numba: gray=None needs a uint8 BGR frame")
-        img = bgr
+        img = frame = np.ascontiguousarray(frame)
     else:
         img = gray.reshape(gray.shape[0], gray.shape[1], 1)
+    if frame is not None and np.ndim(frame) == 3 and frame.dtype != np.uint8:
+        frame = np.clip(frame, 0, 255).astype(np.uint8)
     colours, tols = markers.kernel_arrays(len(centres))
-    out, _ = _measure_all(bgr, has_colour, img, np.ascontiguousarray(centres, np.float64),
+    out, _ = _measure_all(img, *_channels(frame, gray), np.ascontiguousarray(centres, np.float64),
                           np.ascontiguousarray(radii, np.float64), float(model.sign), float(model.contrast),
                           float(model.floor), float(model.search_px), int(n_angles), int(iterations), bool(polarity),
                           colours, tols)

@@ -241,6 +241,10 @@ _FAST_MIN_LEVEL = 2
 #: Rings of one video may look up to this many times smaller or larger than the typical one (a
 #: camera tilted by ~20 deg sees +-20 % across the frame); each is measured with its own radii.
 SIZE_RANGE = 1.33
+#: A ring's wall is in proportion to its size under any camera (a tilt or a lens scales both radii of
+#: a ring alike): a fitted ring whose r_in / r_out is further than this (relative) from the rings'
+#: median is something else (e.g. the gap between three rings of a triangular patch).
+WALL_RATIO_TOLERANCE = 0.1
 
 
 def _one_per_place(xy: np.ndarray, strength: np.ndarray, reach: np.ndarray) -> np.ndarray:
@@ -383,6 +387,8 @@ def _rings_at_best_scale(frame, gray_full, gray, offset, results, n_expected, co
     ok = res["ok"]
     df = pd.DataFrame({"x": res["x"][ok], "y": res["y"][ok], "score": scores[ok], "r_in": res["r_in"][ok],
                        "r_out": res["r_out"][ok], "contrast": res["contrast"][ok]})
+    ratio = df["r_in"] / df["r_out"]
+    df = df[np.abs(ratio / ratio.median() - 1) <= WALL_RATIO_TOLERANCE]
     # Rings are disjoint: drop duplicates closer than a ring diameter (keep the stronger).
     df = df.iloc[np.sort(_one_per_place(df[["x", "y"]].to_numpy(float), df["score"].to_numpy(),
                                         1.5 * df["r_out"].to_numpy()))].reset_index(drop=True)

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..engine import resolve_engine
 from ..errors import ParameterError
+from ..io.video import PlanarFrame
 from ._numba import measure_rings_numba
 from .appearance import Markers
 from .rings import N_ANGLES, RingModel, measure_rings_numpy, to_gray
@@ -25,8 +26,9 @@ def measure_rings(frame, gray, centres, model: RingModel, *, radii=None, markers
 
     Parameters
     ----------
-    frame : (H, W, 3) uint8 BGR array or None
-        Colour frame (body colour and marker); may be a grey (H, W) array if ``gray`` is None.
+    frame : (H, W, 3) uint8 BGR array, PlanarFrame or None
+        Colour frame (body colour and marker; a :class:`~hexbug_tracking.io.video.PlanarFrame`: rings
+        on its luma, colours in its Y, U, V); may be a grey (H, W) array if ``gray`` is None.
     gray : (H, W) uint8 or float32 array or None
         Grey levels; when None they come from ``frame`` (``engine="numba"`` with a uint8 BGR frame
         reads them from the pixels it samples, without converting the whole frame; same values).
@@ -75,7 +77,9 @@ def measure_rings(frame, gray, centres, model: RingModel, *, radii=None, markers
         raise ParameterError(f"radii has {len(radii)} rows for {len(centres)} centres")
     if markers is None:
         markers = Markers.none(len(centres))
-    if gray is None and engine == "numba" and _is_bgr8(frame):
+    if isinstance(frame, PlanarFrame):
+        gray = frame.y
+    elif gray is None and engine == "numba" and _is_bgr8(frame):
         # reads grey levels from the colour pixels it samples
         return measure_rings_numba(np.ascontiguousarray(frame), None, centres, radii, model, markers, n_angles,
                                    iterations, polarity)

@@ -31,6 +31,8 @@ from dataclasses import dataclass, replace
 import cv2
 import numpy as np
 
+from ..io.video import PlanarFrame
+
 __all__ = ["RingModel", "measure_rings_numpy", "to_gray", "is_black", "RAY_STEP_PX", "N_ANGLES", "N_TAIL",
            "MIN_CONTRAST_FRACTION", "FLOOR_TOLERANCE", "OUTLIER_SIGMAS", "OUTLIER_FLOOR_PX", "MIN_POINT_FRACTION",
            "RECAST_PX", "BODY_LEVEL_QUANTILE", "BODY_THRESHOLD", "QUANTIZATION_VARIANCE", "MAX_EDGE_GAP", "PARTIAL_GAP", "FLOOR_SAMPLES", "FLOOR_INSET_PX",
@@ -75,6 +77,10 @@ FLOOR_SAMPLES = 64
 #: ... this far inside the inner wall: max(FLOOR_INSET_PX, FLOOR_INSET * r_in) pixels.
 FLOOR_INSET_PX = 1.5
 FLOOR_INSET = 0.1
+#: The body is measured on every k-th pixel of every k-th row inside a ring, k = r_in / this (at
+#: least 1): a ring of inner radius 32 px or more is read on a grid of step 2 or more, still ~800
+#: pixels, which keeps the body axis within its own noise (see :func:`polarity_stride`).
+POLARITY_STRIDE_RADIUS = 16.0
 
 
 #: What :func:`~hexbug_tracking.detect.measure.measure_rings` returns for each ring, in the kernel's order.
@@ -124,11 +130,14 @@ class RingModel:
         return "light" if self.sign > 0 else "dark"
 
 
-def to_gray(frame: np.ndarray) -> np.ndarray:
-    """Grey levels (H, W) of a BGR (H, W, 3) or grey (H, W) frame: uint8 for uint8 input, else float32.
+def to_gray(frame) -> np.ndarray:
+    """Grey levels (H, W) of a BGR (H, W, 3) or grey (H, W) frame: uint8 for uint8 input, else float32;
+    the luma of a :class:`~hexbug_tracking.io.video.PlanarFrame`.
 
     (8-bit grey is what OpenCV's conversion gives anyway; keeping it 8-bit spares a full-frame copy.)
     """
+    if isinstance(frame, PlanarFrame):
+        return np.ascontiguousarray(frame.y)
     frame = np.asarray(frame)
     if frame.ndim == 3:
         if frame.dtype != np.uint8 and frame.dtype != np.float32:
@@ -332,16 +341,41 @@ def _refine_one(gray, cx, cy, model, n_angles, iterations):
     return out
 
 
-def inner_disc(frame, gray, cx, cy, r_in):
+def polarity_stride(r_in: float) -> int:
+    """Step (pixels) of the grid of pixels the body is measured on inside a ring of inner radius ``r_in``.
+
+    Examples
+    --------
+    >>> polarity_stride(12.0), polarity_stride(36.0), polarity_stride(50.0)
+    (1, 2, 3)
+    """
+    return max(1, int(r_in / POLARITY_STRIDE_RADIUS))
+
+
+def pixel_colours(frame, gray, ys, xs) -> np.ndarray:
+    """Colour values (M, C) of the pixels (ys, xs): B, G, R of a BGR frame, Y, U, V of a
+    :class:`~hexbug_tracking.io.video.PlanarFrame` (each pixel's chroma sample of its 2 x 2 block), or
+    the grey level (C = 1) when ``frame`` is None or grey."""
+    if isinstance(frame, PlanarFrame):
+        return np.column_stack([frame.y[ys, xs], frame.u[ys // 2, xs // 2], frame.v[ys // 2, xs // 2]]).astype(np.float64)
+    if frame is not None and np.ndim(frame) == 3:
+        return frame[ys, xs].astype(np.float64)
+    return np.asarray(gray)[ys, xs].astype(np.float64)[:, None]
+
+
+def inner_disc(frame, gray, cx, cy, r_in, stride=1):
     """The pixels inside a ring and its floor colour: what the body axis and the marker are measured on.
 
     Parameters
     ----------
-    frame : (H, W, 3) array or None
-        Colour frame (BGR); None or grey: ``gray`` is used.
+    frame : (H, W, 3) array, PlanarFrame or None
+        Colour frame (BGR, or planar YUV); None or grey: ``gray`` is used.
     gray : (H, W) array
     cx, cy, r_in : float
         Ring centre and inner radius (pixels).
+    stride : int
+        Every ``stride``-th pixel of every ``stride``-th row of the ring's bounding box (its top left
+        pixel first) is taken.
 
     Returns
     -------
@@ -354,8 +388,6 @@ def inner_disc(frame, gray, cx, cy, r_in):
         None when the circle leaves the frame.
     """
     h, w = gray.shape[:2]
-    colour = frame is not None and np.ndim(frame) == 3
-    img = frame if colour else np.asarray(gray)[:, :, None]
     r_f = r_in - max(FLOOR_INSET_PX, FLOOR_INSET * r_in)
     a = 2 * np.pi * np.arange(FLOOR_SAMPLES) / FLOOR_SAMPLES
     fx = np.floor(cx + r_f * np.cos(a) + 0.5).astype(int)
@@ -366,12 +398,12 @@ def inner_disc(frame, gray, cx, cy, r_in):
     y0, y1 = max(0, int(math.floor(cy - r_lim))), min(h - 1, int(math.ceil(cy + r_lim)))
     if in_frame.sum() < FLOOR_SAMPLES // 2 or x1 < x0 or y1 < y0:
         return None
-    samples = img[fy[in_frame], fx[in_frame]].astype(np.float64)
+    samples = pixel_colours(frame, gray, fy[in_frame], fx[in_frame])
     floor = np.median(samples, axis=0)
-    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
+    yy, xx = np.mgrid[y0:y1 + 1:stride, x0:x1 + 1:stride]
     dx, dy = xx - cx, yy - cy
     inside = dx * dx + dy * dy < r_lim * r_lim
-    values = img[yy[inside], xx[inside]].astype(np.float64)
+    values = pixel_colours(frame, gray, yy[inside], xx[inside])
     return dict(dx=dx[inside], dy=dy[inside], colour=values, floor=floor, floor_samples=samples,
                 floor_angles=a[in_frame],
                 noise2=float(np.mean((1.4826 * np.median(np.abs(samples - floor), axis=0)) ** 2)) + QUANTIZATION_VARIANCE,
@@ -388,7 +420,8 @@ def _polarity_one(frame, gray, cx, cy, r_in, marker, tolerance, hidden_start=0.0
     """
     result = dict(phi=np.nan, bx=np.nan, by=np.nan, mx=np.nan, my=np.nan, marker_weight=0.0, elong=np.nan,
                   sigma_theta=np.nan, floor_outliers=np.nan)
-    disc = inner_disc(frame, gray, cx, cy, r_in)
+    stride = polarity_stride(r_in)
+    disc = inner_disc(frame, gray, cx, cy, r_in, stride)
     if disc is None or not len(disc["dx"]):
         return result
     dx, dy, b = disc["dx"], disc["dy"], disc["distance"]
@@ -416,7 +449,7 @@ def _polarity_one(frame, gray, cx, cy, r_in, marker, tolerance, hidden_start=0.0
         dist = np.sqrt(((disc["colour"].astype(np.float32) - np.asarray(marker, np.float32)) ** 2).sum(axis=1))
         mw = np.clip(1.0 - dist / tolerance, 0, None)
         s = mw.sum()
-        result["marker_weight"] = float(s)
+        result["marker_weight"] = float(s) * stride * stride  # in pixels of the frame
         if s > 0:
             result.update(mx=(mw * dx).sum() / s, my=(mw * dy).sum() / s)
     return result
@@ -448,7 +481,10 @@ def measure_rings_numpy(frame, gray, centres, radii, model, markers, n_angles, i
     return out
 
 
-def is_black(frame: np.ndarray, *, level: float = 8.0) -> bool:
-    """True if every pixel of the frame is darker than ``level`` grey levels (a blank frame)."""
+def is_black(frame, *, level: float = 8.0) -> bool:
+    """True if every pixel of the frame is darker than ``level`` grey levels (a blank frame; a
+    :class:`~hexbug_tracking.io.video.PlanarFrame`'s luma in its own levels)."""
+    if isinstance(frame, PlanarFrame):
+        return bool(frame.y.max() < (16 + level * 219 / 255 if frame.limited else level))
     return bool(np.asarray(frame).max() < level)
 

@@ -31,7 +31,7 @@ if os.environ["OPENCV_LOG_LEVEL"] == "ERROR":  # cv2 may have been imported befo
 from ..errors import VideoError
 
 __all__ = ["FrameSource", "VideoFile", "ImageFolder", "ArraySource", "open_source", "TruncatedVideoError",
-           "IMAGE_EXTENSIONS", "DEFAULT_FOLDER_FPS"]
+           "PlanarFrame", "IMAGE_EXTENSIONS", "DEFAULT_FOLDER_FPS"]
 
 #: Image files an :class:`ImageFolder` reads, by extension.
 IMAGE_EXTENSIONS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
@@ -41,6 +41,50 @@ DEFAULT_FOLDER_FPS = 30.0
 #: core the tracker's own thread gives back finds decoding work queued (benchmarks/bench_track.py:
 #: +10 % frames per second on 2 cores, and as much for decoding alone).
 DECODE_THREADS = min(16, 2 + (len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+
+
+class PlanarFrame:
+    """A decoded video frame as its planes: luma ``y`` (H, W) and chroma ``u``, ``v`` (H/2, W/2), uint8.
+
+    What an H.264 decoder produces (4:2:0), before any conversion to BGR: the tracker measures rings
+    on the luma and colours on all three planes (:func:`hexbug_tracking.detect.measure.measure_rings`),
+    which spares the conversion of every pixel. ``limited`` is True for video-range levels (luma 16-235).
+
+    Examples
+    --------
+    >>> f = PlanarFrame(np.full((4, 6), 81, np.uint8), np.full((2, 3), 90, np.uint8), np.full((2, 3), 240, np.uint8))
+    >>> f.shape, f.to_bgr()[0, 0].tolist(), f.full()[3, 5].tolist()
+    ((4, 6), [0, 0, 254], [81, 90, 240])
+    """
+
+    def __init__(self, y, u, v, *, limited: bool = True):
+        self.y, self.u, self.v, self.limited = y, u, v, bool(limited)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.y.shape
+
+    def to_bgr(self) -> np.ndarray:
+        """(H, W, 3) uint8 BGR (OpenCV's BT.601 conversion)."""
+        h, w = self.y.shape
+        i420 = np.concatenate([self.y, np.ascontiguousarray(self.u).reshape(-1, w), np.ascontiguousarray(self.v).reshape(-1, w)])
+        return cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)
+
+    def colour(self, bgr) -> tuple[float, float, float]:
+        """The (Y, U, V) of a (B, G, R) colour in this frame's levels (BT.601, video or full range)."""
+        b, g, r = (float(c) for c in bgr)
+        y = 0.299 * r + 0.587 * g + 0.114 * b
+        u, v = 0.564 * (b - y), 0.713 * (r - y)
+        if self.limited:
+            return 16 + y * 219 / 255, 128 + u * 224 / 255, 128 + v * 224 / 255
+        return y, 128 + u, 128 + v
+
+    def full(self) -> np.ndarray:
+        """(H, W, 3) uint8 of (Y, U, V) at every pixel, each chroma sample repeated over its 2 x 2 pixels
+        (the values the ring kernel reads)."""
+        h, w = self.y.shape
+        up = [np.repeat(np.repeat(c, 2, axis=0), 2, axis=1)[:h, :w] for c in (self.u, self.v)]
+        return np.dstack([self.y] + up)
 
 
 class TruncatedVideoError(VideoError):
@@ -101,6 +145,11 @@ class FrameSource:
     def _check_index(self, i):
         if not 0 <= i < len(self):
             raise IndexError(f"{self.path}: frame {i} out of range 0..{len(self) - 1}")
+
+
+def _plane(plane) -> np.ndarray:
+    """A PyAV frame plane as a (height, width) uint8 view (its rows may be padded to ``line_size``)."""
+    return np.frombuffer(plane, np.uint8).reshape(plane.height, plane.line_size)[:, :plane.width]
 
 
 def _as_bgr(image):
@@ -205,6 +254,41 @@ class VideoFile(FrameSource):
         last = self._n - 1 if last is None else min(int(last), self._n - 1)
         for i in range(int(first), last + 1):
             yield i, self.get_frame(i)
+
+    def planes(self, first: int = 0, last: int | None = None):
+        """Yield ``(i, PlanarFrame)`` for ``first <= i <= last``, decoded by PyAV (FFmpeg) without
+        conversion to BGR; frames counted from the first one decoded, time stamps kept.
+
+        A stream that is not 4:2:0 8-bit (yuv420p/yuvj420p) is converted to it by FFmpeg. Raises
+        :class:`TruncatedVideoError` where the stream stops before its announced frame count.
+        """
+        import av
+
+        last = self._n - 1 if last is None else min(int(last), self._n - 1)
+        i = -1
+        try:
+            with av.open(self.path) as container:
+                stream = container.streams.video[0]
+                stream.thread_type = "AUTO"
+                stream.codec_context.thread_count = DECODE_THREADS
+                t0 = None
+                for frame in container.decode(stream):
+                    i += 1
+                    if frame.time is not None:
+                        t0 = frame.time if t0 is None else t0
+                        self._times.setdefault(i, frame.time - t0)
+                    if i < first:
+                        continue
+                    if i > last:
+                        return
+                    if frame.format.name not in ("yuv420p", "yuvj420p"):
+                        frame = frame.reformat(format="yuv420p")
+                    yield i, PlanarFrame(*(_plane(p) for p in frame.planes[:3]),
+                                         limited=frame.format.name == "yuv420p" and frame.color_range != 2)
+        except av.error.FFmpegError:
+            pass  # corrupt data: the frames before it were given
+        if i < last:
+            raise self._truncated(i + 1)
 
     def close(self) -> None:
         if getattr(self, "_cap", None) is not None:
