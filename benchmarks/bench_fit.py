@@ -9,10 +9,16 @@ positions) with known (Pi, D); for each setting, several seeds:
 2. step 2 vs simulation budget (replicas): median |error| of the refined values, the width of the
    95 % interval, and the wall time.
 
-Writes ``fit_vs_frames.csv``, ``fit_vs_budget.csv`` and ``fit_accuracy.png`` into ``outdir``.
+Writes ``fit_vs_frames.csv``, ``fit_vs_budget.csv`` and ``fit_accuracy.png`` into ``outdir``. CPU times
+on one core (a single-threaded BLAS, as issue 17 measures them).
 """
 
 from __future__ import annotations
+
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 import argparse
 import sys

@@ -192,7 +192,8 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
 
     u = displacements(positions, frame)
     comp = polarity_components(theta, frame.e_par, frame.e_perp)
-    m_par, m_perp = polarizations(theta, frame.e_par, frame.e_perp, min_seen_fraction=min_seen_fraction)
+    m_par, m_perp = polarizations(theta, frame.e_par, frame.e_perp, min_seen_fraction=min_seen_fraction,
+                                  components=comp)
     seen = np.isfinite(theta)
     n_seen = seen.sum(axis=1)
     kept = np.isfinite(m_perp)

@@ -26,7 +26,8 @@ MIN_SEEN_FRACTION = 0.5
 MAX_GAP_FRAMES = 5
 
 
-def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fraction: float = MIN_SEEN_FRACTION):
+def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fraction: float = MIN_SEEN_FRACTION,
+                  components=None):
     """Polarizations ``M = (1/N) sum_i n_i . e`` along and across the ladder.
 
     Parameters
@@ -37,6 +38,8 @@ def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fracti
         The lattice frame in the coordinates of ``theta`` (default the x and y axes: a simulation).
     min_seen_fraction : float
         Frames where fewer than ``min_seen_fraction * N`` nodes are seen get NaN (to be dropped).
+    components : (..., N, 2) float array, optional
+        ``polarity_components(theta, e_par, e_perp)`` when the caller has it already.
 
     Returns
     -------
@@ -50,7 +53,8 @@ def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fracti
     >>> m_par.round(12).tolist(), m_perp.tolist()
     ([0.5, 0.0], [0.5, 1.0])
     """
-    comp = polarity_components(theta, np.asarray(e_par, float), np.asarray(e_perp, float))
+    comp = polarity_components(theta, np.asarray(e_par, float), np.asarray(e_perp, float)) if components is None \
+        else components
     seen = np.isfinite(comp).all(axis=-1)
     n_seen = seen.sum(axis=-1)
     total = np.where(seen[..., None], comp, 0.0).sum(axis=-2)

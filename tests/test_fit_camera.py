@@ -18,7 +18,7 @@ from hexbug_tracking.arrays import tracks_to_arrays
 from hexbug_tracking.errors import TracksFileError
 from hexbug_tracking.io.tracks import tracks_metadata, validate_tracks
 from modelfit.fit.direct import fit_direct
-from modelfit.fit.indirect import BELT, BOOTSTRAP, JACKKNIFE
+from modelfit.fit.indirect import BELT, BOOTSTRAP, ITERATED, JACKKNIFE
 from modelfit.fit.pipeline import fit_document, fit_tracks
 
 
@@ -97,6 +97,22 @@ def test_below_threshold_the_simulator_gives_a_finite_interval():
     lo, hi = result.Pi.interval
     assert result.Pi and lo <= 0.0136 <= hi and np.isfinite(hi) and hi < 2 * 2 * (0.0127 + 0.01)
     assert result.D.interval[0] <= 0.01 <= result.D.interval[1]
+
+
+def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
+    """Far above threshold (Pi = 100 omega_1^2) filmed so that the polarities turn ~0.09 of a turn
+    between frames: the direct D is about twice the truth; the iterated correction removes it."""
+    pi, noise = 100 * 0.012713, 0.01
+    table = simulated_tracks(pi, noise, frames=2000, save_every=250, seed=2, burn_frames=20)
+    theta = table.pivot(index="frame", columns="node", values="theta").to_numpy()
+    turns = np.abs(np.angle(np.exp(1j * np.diff(theta, axis=0)))).mean() / (2 * np.pi)
+    assert turns > 0.08                                     # the hard case: fast rotation between frames
+    result = fit_tracks(table, budget=12, seed=1)
+    assert result.direct.D.value > 1.8 * noise              # ... and the direct estimate biased by it
+    assert result.indirect.interval_method == ITERATED
+    for est, truth in ((result.Pi, pi), (result.D, noise)):
+        assert est.interval[0] <= truth <= est.interval[1], (est, truth)
+        assert abs(est.value / truth - 1) < 0.1
 
 
 # ----------------------------------------------------------------------------- real clocks

@@ -452,17 +452,19 @@ def _fit_section(d: Path, figdir: Path, stamp: str, quick: bool):
         head[f"fit direct, {case}, {int(big.frames)} frames: median rel. error of D"] = float(big.median_abs_err_D)
         head[f"fit direct, {case}, {int(big.frames)} frames: wall seconds"] = float(big.seconds_direct)
     base = bu[bu.budget == 0].set_index("case").cpu_seconds
-    bu["CPU s / direct (budget 0)"] = [c / base.get(k, np.nan) for c, k in zip(bu.cpu_seconds, bu.case)]
+    # step 2 alone: the fit at a budget less the direct estimate (budget 0) of the same recordings
+    bu["step 2 CPU s / direct CPU s"] = [c / base.get(k, np.nan) - 1 for c, k in zip(bu.cpu_seconds, bu.case)]
     for case, g in bu.groupby("case", sort=False):
         top = g.loc[g.budget.idxmax()]
-        head[f"fit step 2, {case}, budget {int(top.budget)}: CPU time / direct estimate"] = float(
-            top["CPU s / direct (budget 0)"])
+        head[f"fit step 2, {case}, {int(top.frames)} frames, budget {int(top.budget)}: CPU time / direct "
+             "estimate's (issue 17 target <= 10)"] = float(top["step 2 CPU s / direct CPU s"])
     text = ["Synthetic recordings from the simulator with known (Pi, D) (see `bench_fit.py`); medians over "
             "seeds. Top: the direct estimate against the number of frames (the requirement: under 1 s for "
             "1e4 frames x 24 nodes). Bottom: step 2 (simulation-based refinement) against its budget of "
             f"simulations, with the interval width it buys; star: the default budget ({FIT_DEFAULT_BUDGET}), "
-            "if measured. One Pareto front per (Pi, D) case. CPU times of step 2 are quoted as ratios to "
-            "the direct estimate (budget 0) of the same run.", "", f"![fit Pareto](report/{figs[0]})", "",
+            "if measured. One Pareto front per (Pi, D) case. CPU times of step 2 (the fit at a budget less the "
+            "direct estimate) are quoted as ratios to the direct estimate (budget 0) of the same recordings in "
+            "the same run.", "", f"![fit Pareto](report/{figs[0]})", "",
             "Data length:", "", markdown_table(fr.drop(columns="case")), "", "Simulation budget:", "",
             markdown_table(bu.drop(columns="case"))]
     return "\n".join(text), head, figs

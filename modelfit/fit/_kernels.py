@@ -11,8 +11,8 @@ import numba
 import numpy as np
 from scipy import optimize
 
-__all__ = ["OutputError", "grams_numba", "grams_numpy", "jackknife_positions", "minimize_log_kappa",
-           "angle_regressor", "angle_block_stats", "angle_solve"]
+__all__ = ["OutputError", "grams_numba", "grams_numpy", "fitted_numba", "jackknife_positions", "minimize_log_kappa",
+           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_solve"]
 
 
 def hold_weights(lam: np.ndarray, dt: float):
@@ -84,6 +84,26 @@ def grams_numba(q, p, obs, a, w0, w1, starts):
                 for j in range(i):
                     g[b, m, i, j] = g[b, m, j, i]
     return g
+
+
+@numba.njit(cache=True)
+def fitted_numba(p, a, w0, w1, v0, s):
+    """Compiled ``v0 F + s a^t`` (T, K) of :meth:`OutputError.fitted` (the Gram kernels' recursion)."""
+    t_len, k = p.shape
+    out = np.empty((t_len, k))
+    f = np.zeros(k)
+    tr = np.ones(k)
+    for t in range(t_len):
+        for m in range(k):
+            if t == 0:
+                f[m] = w1[m] * p[0, m]
+            else:
+                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
+                tr[m] = tr[m] * a[m]
+                if tr[m] < 1e-300:
+                    tr[m] = 0.0
+            out[t, m] = v0 * f[m] + s[m] * tr[m]
+    return out
 
 
 def scaled_pinv(zz: np.ndarray) -> np.ndarray:
@@ -190,6 +210,8 @@ class OutputError:
         lam = self.kappas(log_kappa) * self.omega2
         r, s = self.nuisances(log_kappa, v0)
         a, w0, w1 = hold_weights(lam, self.dt)
+        if self.engine == "numba":
+            return fitted_numba(self.p, a, w0, w1, float(v0), s), r
         f = self.response(lam)
         with np.errstate(under="ignore"):
             tr = a[None, :] ** np.arange(len(f))[:, None]
@@ -271,6 +293,48 @@ def minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
     return x, edge
 
 
+def refine_log_kappa(fun, start: float, lo: float, hi: float, *, step: float = 0.02, xatol: float = 1e-6,
+                     max_evals: int = 20) -> float | None:
+    """Minimum of a smooth one-dimensional criterion near ``start`` by successive parabolic interpolation.
+
+    For the replicas of step 2, whose optimum lies near the recording's: a handful of evaluations
+    instead of the grid and Brent search of :func:`minimize_log_kappa`. Three points ``start`` and
+    ``start +- step``, then the vertex of the parabola through the best three points so far until it
+    moves by less than ``xatol`` (the bounded Brent search's own tolerance).
+
+    Returns
+    -------
+    float or None
+        The minimum; None when a parabola is not convex, a vertex leaves ``[lo, hi]`` or moves more
+        than 0.5 from ``start``, or ``max_evals`` is reached (the caller then searches the whole range).
+
+    Examples
+    --------
+    >>> round(refine_log_kappa(lambda x: (x - 0.3) ** 2 + (x - 0.3) ** 4, 0.2, -5.0, 5.0), 6)
+    0.3
+    """
+    xs = [float(start) - step, float(start), float(start) + step]
+    fs = [fun(x) for x in xs]
+    for _ in range(max_evals - 3):
+        best = np.argsort(fs)[:3]
+        (a, b, c) = sorted(xs[i] for i in best)
+        fa, fb, fc = (fs[xs.index(x)] for x in (a, b, c))
+        if not (a < b < c):
+            return None
+        curvature = ((fc - fb) / (c - b) - (fb - fa) / (b - a)) / (c - a)
+        if not (np.isfinite(curvature) and curvature > 0):
+            return None
+        v = b - 0.5 * (((b - a) ** 2 * (fb - fc) - (b - c) ** 2 * (fb - fa))
+                       / ((b - a) * (fb - fc) - (b - c) * (fb - fa)))
+        if not (lo < v < hi) or abs(v - start) > 0.5:
+            return None
+        if abs(v - xs[best[0]]) < xatol:
+            return v
+        xs.append(v)
+        fs.append(fun(v))
+    return None
+
+
 # ----------------------------------------------------------------------------------------------
 # angle equation
 # ----------------------------------------------------------------------------------------------
@@ -287,25 +351,26 @@ def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
     """
     t_len, n = theta.shape
     one_a = 1.0 - a
-    dq = -one_a * q + c + v0 * (one_a / lam) * p                   # (T, K)
-    du = (dq @ phi.T).reshape(t_len, n, 2)
-    npx, npy = -np.sin(theta), np.cos(theta)
-    x = npx * du[..., 0] + npy * du[..., 1]
-    y = np.angle(np.exp(1j * (theta[1:] - theta[:-1])))
-    ok = complete[:-1, None] & np.isfinite(y) & np.isfinite(theta[:-1])
-    x = x[:-1]
+    th = theta[:-1]                                                 # the state at t, t < T - 1
+    dq = -one_a * q[:-1] + c + v0 * (one_a / lam) * p[:-1]         # (T-1, K)
+    du = (dq @ phi.T).reshape(t_len - 1, n, 2)
+    sn, cs = np.sin(th), np.cos(th)
+    x = cs * du[..., 1] - sn * du[..., 0]
+    d = theta[1:] - th
+    y = d - (2 * np.pi) * np.round(d / (2 * np.pi))                # wrapped to [-pi, pi]
+    ok = complete[:-1, None] & np.isfinite(y)
     # terms of the sampling-interval correction of the noise (see _noise_time): n . (kappa M u) and
     # n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp, m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2
     r = c / np.where(one_a > 0, one_a, 1.0)
-    kmu = (((q - r) * lam) @ phi.T).reshape(t_len, n, 2)
-    nmu = (np.cos(theta) * kmu[..., 0] + np.sin(theta) * kmu[..., 1])[:-1]
+    kmu = (((q[:-1] - r) * lam) @ phi.T).reshape(t_len - 1, n, 2)
+    nmu = cs * kmu[..., 0] + sn * kmu[..., 1]
     dt = -np.log(a[0]) / lam[0]
     h = lam * dt
     m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
     bm = (phi * m) @ phi.T
     mxx, myy = np.diag(bm)[0::2], np.diag(bm)[1::2]
-    mxy = np.array([bm[2 * i, 2 * i + 1] for i in range(n)])
-    mm = (npx ** 2 * mxx + npy ** 2 * myy + 2 * npx * npy * mxy)[:-1]
+    mxy = bm[2 * np.arange(n), 2 * np.arange(n) + 1]
+    mm = sn * sn * mxx + cs * cs * myy - 2 * sn * cs * mxy
     z = lambda arr: np.where(ok, arr, 0.0)
     return z(x), z(y), ok, z(nmu), z(mm)
 

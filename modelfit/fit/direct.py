@@ -66,6 +66,7 @@ from ._kernels import (
     angle_solve,
     jackknife_positions,
     minimize_log_kappa,
+    refine_log_kappa,
 )
 from .estimate import Z95, Estimate, positive_estimate
 from .gaps import complete_positions
@@ -138,7 +139,8 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                     reference: np.ndarray | None = None, separate_stiffness: bool = False,
                     noise_correction: str = "auto", exact: bool = False, exposure: float | None = None,
                     sigma_theta: float | None = None, sigma_xy: float | None = None, n_blocks: int = 20,
-                    units: str = "px", max_gap: int = MAX_GAP, engine: str = "auto") -> DirectFit:
+                    units: str = "px", max_gap: int = MAX_GAP, engine: str = "auto", jackknife: bool = True,
+                    log_kappa_start: float | None = None) -> DirectFit:
     """Direct estimate of ``v0, kappa, l_a, D_r`` (hence ``Pi``, ``D``) from lattice-frame arrays.
 
     Parameters
@@ -179,6 +181,14 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         Gaps up to this many frames are bridged by interpolation for the position equation.
     engine : {"auto", "numba", "numpy"}
         Kernel of the Gram sums (``auto`` = numba; numpy is the reference).
+    jackknife : bool
+        ``False``: point estimates only (the replicas of step 2, which need no error bars): no
+        delete-a-block jackknife, every standard error 0 except the sampling floor of ``D``, and a
+        parameter counts as identifiable when its estimate is positive.
+    log_kappa_start : float, optional
+        Natural log of a stiffness rate near the optimum (the recording's, for its replicas): the
+        search is a few Newton steps from there (:func:`~modelfit.fit._kernels.refine_log_kappa`)
+        instead of a scan of the whole range; the same optimum to ``1e-6`` in ``log kappa``.
 
     Returns
     -------
@@ -241,28 +251,31 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     n_blocks = int(max(2, min(n_blocks, n_obs // 10 if n_obs else 2)))
     starts = (np.arange(n_blocks) * t_len) // n_blocks
     blocks = np.searchsorted(starts, np.arange(t_len), side="right") - 1
-    diag["jackknife_blocks"] = n_blocks
+    diag["jackknife_blocks"] = n_blocks if jackknife else 0
     if n_obs < MIN_FRAMES:
         return _failed(f"only {n_obs} complete frames (need >= {MIN_FRAMES}): too few frames to fit",
                        un, _time.perf_counter() - t0, diag)
     # polarity series for the response filter: hold the last value over what is still missing
-    p_fill = pd.DataFrame(p_full).ffill().bfill().to_numpy()
+    p_fill = p_full if complete.all() else pd.DataFrame(p_full).ffill().bfill().to_numpy()
     ref_flat = None if reference is None else np.asarray(reference, float).ravel()
     u_disp = u_full - (ref_flat if ref_flat is not None else 0.0)
     q = np.where(complete[:, None], np.where(np.isfinite(u_disp), u_disp, 0.0) @ phi, 0.0)
     p = p_fill @ phi
+    del u_full, u_disp, p_full, p_fill, pos_c  # (T, 2N) arrays: a long record holds few of them at once
     oe = OutputError(q, complete, p, omega2, kind_perp, dt, reference is not None, starts, engine=engine)
+    q = oe.q  # the same values (zero where incomplete), one copy fewer
     lo = math.log(1e-4 / (dt * omega2.max()))
     hi = math.log(50.0 / (dt * omega2.min()))
     fun = lambda x: oe.sse(x)
-    lk, edge = minimize_log_kappa(fun, lo, hi, separate_stiffness)
+    found = None if log_kappa_start is None or separate_stiffness else refine_log_kappa(fun, log_kappa_start, lo, hi)
+    lk, edge = (np.array([found]), False) if found is not None else minimize_log_kappa(fun, lo, hi, separate_stiffness)
     v0, sse, sse_k, sff = oe.solve_sums(oe.block_grams(oe.kappas(lk) * omega2).sum(0))
     if edge:
         diag["warnings"].append("the stiffness rate sits at the edge of its search range")
     n_res = n_obs * len(omega2)
     sigma2 = sse / max(n_res - len(omega2) * (1 if reference is not None else 2) - 2, 1)
     diag["position_residual_rms"] = math.sqrt(sigma2)
-    jk_pos = jackknife_positions(oe, lk, separate_stiffness, n_blocks)
+    jk_pos = jackknife_positions(oe, lk, separate_stiffness, n_blocks) if jackknife else []
 
     # angle regression on the drift predicted from the model-filtered state at t
     q_model, r_fit = oe.fitted(lk, v0)
@@ -273,7 +286,8 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     valid_state = np.ones(t_len, bool)
     ax, ay, aok, anmu, amm = angle_regressor(q_model, p, th0, valid_state, phi, a, lam, v0, np.zeros_like(lam))
     aok &= theta_ok[:-1] & theta_ok[1:]
-    ax, ay, anmu, amm = (np.where(aok, arr, 0.0) for arr in (ax, ay, anmu, amm))
+    for arr in (ax, ay, anmu, amm):  # fresh arrays: zeroed in place where an increment is missing
+        arr[~aok] = 0.0
     ang = angle_block_stats(ax, ay, aok, blocks, n_blocks, anmu, amm)
     angsum = {k: v.sum() for k, v in ang.items()}
     diag["angle_increments"] = int(angsum["n"])
@@ -324,7 +338,8 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     se = {}
     for k in keys:
         vals = np.array([j[k] for j in jk], float)
-        se[k] = float(math.sqrt((nb - 1) / nb * np.sum((vals - vals.mean()) ** 2))) if nb >= 2 else math.inf
+        se[k] = float(math.sqrt((nb - 1) / nb * np.sum((vals - vals.mean()) ** 2))) if nb >= 2 else \
+            (math.inf if jackknife else 0.0)
     replicas = {k: np.array([j[k] for j in jk], float) for k in keys}
     # floor the error of D_r by the Gaussian sampling error of a variance from n increments (a
     # jackknife over few blocks is itself noisy)
@@ -449,7 +464,8 @@ def fit_direct(tracks, *, network: SpringNetwork | None = None, frame: LatticeFr
     exposure : float, optional
         Exposure as a fraction of the frame interval, overriding the metadata's.
     **options
-        Passed to :func:`estimate_direct` (``separate_stiffness``, ``noise_correction``, ``n_blocks``).
+        Passed to :func:`estimate_direct` (``separate_stiffness``, ``noise_correction``, ``n_blocks``,
+        ``jackknife``, ``log_kappa_start``).
 
     Returns
     -------

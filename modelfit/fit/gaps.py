@@ -22,9 +22,11 @@ def complete_positions(pos: np.ndarray, theta: np.ndarray, network: SpringNetwor
     dict of what was done.
     """
     t_len, n, _ = pos.shape
+    info = {"interpolated_samples": 0, "rebuilt_nodes": []}
+    if np.isfinite(theta).all() and np.isfinite(pos).all():  # nothing to bridge or rebuild
+        return pos, theta, info
     pos = pos.copy()
     theta = theta.copy()
-    info = {"interpolated_samples": 0, "rebuilt_nodes": []}
     idx = np.arange(t_len)
     for i in range(n):
         ok = np.isfinite(theta[:, i])

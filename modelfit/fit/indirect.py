@@ -38,8 +38,8 @@ from ..model.simulate import simulate_ladder
 from .direct import DirectFit, fit_direct
 from .estimate import Estimate
 
-__all__ = ["IndirectFit", "simulate_like", "replica_statistics", "indirect_fit", "check_budget", "OBSERVABLES",
-           "GOF_P_THRESHOLD", "MAX_SIM_DT"]
+__all__ = ["IndirectFit", "simulate_like", "replica_batch", "replica_statistics", "indirect_fit", "check_budget",
+           "OBSERVABLES", "GOF_P_THRESHOLD", "MAX_SIM_DT"]
 
 #: Observables compared between data and model (names in :attr:`IndirectFit.observables`).
 OBSERVABLES = ("ms_M_perp", "ms_M_par", "peak_frequency", "peak_width", "mode1_ms", "mode2_ms", "mode3_ms",
@@ -50,10 +50,26 @@ GOF_P_THRESHOLD = 0.01
 MAX_SIM_DT = 1e-2
 #: States averaged inside each exposure of a replica (the camera's motion blur).
 EXPOSURE_SAMPLES = 7
+#: Replicas simulated together in one call of the simulator (its vectorised path over runs)...
+MAX_REPLICA_BATCH = 8
+#: ... as long as their saved states take at most this many bytes (streaming: one batch in memory).
+REPLICA_BATCH_BYTES = 150_000_000
+#: A bias of the direct estimator larger than this (in log) is removed by iterating (:func:`_iterated`).
+ITERATE_BIAS = 0.05
+#: Most Newton rounds of the iterated bias correction (each of the whole budget), after the two of its
+#: finite-difference Jacobian...
+MAX_ITERATIONS = 5
+#: ... whose steps are this long in log Pi and log D.
+JACOBIAN_STEP = 0.1
+#: The replicas reproduce the data's direct estimate when their mean log estimate is within its
+#: Monte-Carlo error or this fraction of one replica's spread of it (the interval's scale).
+ITERATE_TOLERANCE = 0.5
 #: Values of Pi of the confidence belt, when the direct estimate does not resolve Pi.
 BELT_POINTS = 6
 #: What FIT.json's ``interval_method`` says, for each route.
 BOOTSTRAP = "parametric bootstrap through the simulator (Student prediction interval in log)"
+ITERATED = ("indirect inference through the simulator, iterated until the replicas reproduce the direct estimate "
+            "(common random numbers; interval through the estimator's Jacobian, Student in log)")
 BELT = "Neyman confidence belt through the simulator (the direct estimate's distribution on a grid of Pi)"
 JACKKNIFE = "delete-a-block jackknife of the direct estimate"
 
@@ -120,9 +136,9 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
     spacing : float
         The recording's lattice spacing, its length units (lengths are rescaled to it).
     pi, noise : float
-        Model parameters to simulate. The self-alignment length is the direct estimate's, or
-        ``v0 / (kappa Pi)`` when that is not identifiable (below threshold: the displacements in the
-        recording's units, ``v0 / kappa`` per unit polarity, are what the data fix).
+        Model parameters to simulate. The self-alignment length is ``v0 / (kappa Pi)``: the
+        displacements in the recording's units, ``v0 / kappa`` per unit polarity, are what the data
+        fix (at the direct estimate of Pi this is the direct estimate's own ``l_a``).
     n_replicas : int
     seed : int or SeedSequence
         Replica ``r`` uses ``SeedSequence(seed).spawn(n_replicas)[r]`` for the dynamics, and one more
@@ -136,13 +152,15 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
 
     Returns
     -------
-    replicas : list of TrackArrays
-        In the lattice frame of the model (e_par = x), the recording's units.
+    replicas : iterator of TrackArrays
+        In the lattice frame of the model (e_par = x), the recording's units. They are simulated as
+        the iterator is consumed, :func:`replica_batch` of them per simulator call (its vectorised
+        path over replicas), so only one batch is ever in memory.
     info : dict
-        How they were simulated.
+        How they are simulated.
     """
     kappa = direct.physical["kappa"].value
-    l_a = direct.physical["l_a"].value if direct.physical["l_a"] else direct.physical["v0"].value / (kappa * pi)
+    l_a = direct.physical["v0"].value / (kappa * pi)
     noise_model = direct.noise
     exposure = noise_model.exposure
     dt_model = arrays.dt * kappa
@@ -156,39 +174,67 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
     t_len = arrays.positions.shape[0]
     w1 = float(normal_modes(network).omega2[0])
     burn = 2.0 / w1 if burn_in is None else burn_in
-    burn_frames = int(math.ceil(burn / dt_model))
-    n_steps = (t_len - 1 + burn_frames) * substeps + half
-    frame_index = (burn_frames + np.arange(t_len)) * (substeps // save_step)
+    burn_frames = max(int(math.ceil(burn / dt_model)), 1 if half else 0)
+    # the transient is integrated and dropped; the saved states start half an exposure before frame 0
+    burn_steps = burn_frames * substeps - half
+    n_steps = (t_len - 1) * substeps + 2 * half
+    frame_index = (half + np.arange(t_len) * substeps) // save_step
     base = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
     streams = base.spawn(n_replicas + 1)  # replica r: stream r (as simulate_ladder(replicas=R)); noise: the last
-    noise_rng = np.random.default_rng(streams[-1])
-    sig_pos, sig_th = noise_model.sigma_xy, noise_model.sigma_theta
-    ref = np.asarray(network.positions) * spacing
-    meta = arrays.metadata.replace(producer="replica", source="simulation (replica of the recording)",
-                                   reference_positions=ref if exact_reference else None, parameters={}, summary={},
-                                   camera=replace(arrays.metadata.camera, exposure=exposure))
-    quality = {name: np.full((t_len, network.n_nodes), value) for name, value in
-               (("sigma_xy", sig_pos), ("sigma_theta", sig_th)) if name in arrays.quality}
-    frames = np.arange(t_len)
-    replicas = []
-    for r in range(n_replicas):  # one at a time: only one replica's sub-frame states in memory
-        traj = simulate_ladder(network, pi=pi, noise=noise, dt=sim_dt, n_steps=n_steps, save_every=save_step,
-                               seed=streams[r], engine=engine)
-        if half:
-            u, th = exposure_average(traj.u, traj.theta, exposure_windows(frame_index, save_step, half, len(traj.t)))
-        else:
-            u, th = traj.u[frame_index], traj.theta[frame_index]
-        pos = ref[None] + u * l_a           # model l_a -> recording units
-        if sig_pos > 0:
-            pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
-        if sig_th > 0:
-            th = np.angle(np.exp(1j * (th + noise_rng.normal(0.0, sig_th, th.shape))))
-        th = np.where(th <= -np.pi, np.pi, th)
-        replicas.append(TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta, quality))
+    n_saved = n_steps // save_step + 1
+    batch = replica_batch(n_saved, network.n_nodes)
     info = {"dt_model": dt_model, "substeps": substeps, "sim_dt": sim_dt, "burn_in_frames": burn_frames,
-            "frames": t_len, "replicas": n_replicas, "sigma_pos": sig_pos, "sigma_theta": sig_th,
-            "exposure": exposure, "exposure_samples": 2 * half // save_step + 1 if half else 1}
-    return replicas, info
+            "frames": t_len, "replicas": n_replicas, "replicas_per_call": min(batch, n_replicas),
+            "sigma_pos": noise_model.sigma_xy, "sigma_theta": noise_model.sigma_theta, "exposure": exposure,
+            "exposure_samples": 2 * half // save_step + 1 if half else 1}
+
+    def generate():
+        noise_rng = np.random.default_rng(streams[-1])
+        sig_pos, sig_th = noise_model.sigma_xy, noise_model.sigma_theta
+        ref = np.asarray(network.positions) * spacing
+        meta = arrays.metadata.replace(producer="replica", source="simulation (replica of the recording)",
+                                       reference_positions=ref if exact_reference else None, parameters={},
+                                       summary={}, camera=replace(arrays.metadata.camera, exposure=exposure))
+        quality = {name: np.full((t_len, network.n_nodes), value) for name, value in
+                   (("sigma_xy", sig_pos), ("sigma_theta", sig_th)) if name in arrays.quality}
+        frames = np.arange(t_len)
+        windows = exposure_windows(frame_index, save_step, half, n_saved) if half else None
+        for r0 in range(0, n_replicas, batch):
+            count = min(batch, n_replicas - r0)
+            # a SeedSequence whose next `count` children are streams[r0:r0 + count]
+            first = streams[r0]
+            seq = np.random.SeedSequence(first.entropy, spawn_key=first.spawn_key[:-1], pool_size=first.pool_size,
+                                         n_children_spawned=first.spawn_key[-1])
+            traj = simulate_ladder(network, pi=pi, noise=noise, dt=sim_dt, n_steps=n_steps, save_every=save_step,
+                                   seed=seq, engine=engine, replicas=count, burn_in=burn_steps)
+            for j in range(count):
+                if half:
+                    u, th = exposure_average(traj.u[j], traj.theta[j], windows)
+                else:
+                    u, th = traj.u[j], traj.theta[j]
+                pos = ref[None] + u * l_a           # model l_a -> recording units
+                if sig_pos > 0:
+                    pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
+                if sig_th > 0:
+                    th = np.angle(np.exp(1j * (th + noise_rng.normal(0.0, sig_th, th.shape))))
+                th = np.where(th <= -np.pi, np.pi, th)
+                yield TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta, quality)
+            del traj
+
+    return generate(), info
+
+
+def replica_batch(n_saved: int, n_nodes: int) -> int:
+    """Replicas per simulator call: up to :data:`MAX_REPLICA_BATCH`, their saved states within
+    :data:`REPLICA_BATCH_BYTES`.
+
+    Examples
+    --------
+    >>> replica_batch(10_000, 24), replica_batch(100_000, 24), replica_batch(10 ** 7, 24)
+    (8, 2, 1)
+    """
+    per_replica = 24 * n_saved * n_nodes  # float64 u (2 components) and theta
+    return int(min(MAX_REPLICA_BATCH, max(1, REPLICA_BATCH_BYTES // per_replica)))
 
 
 def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: dict):
@@ -336,6 +382,8 @@ def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwo
                                        seed=seed, **common)
         out, bias, method = _bootstrap(direct, stats)
         belt = {}
+        if bias and max(abs(b["log_bias"]) for b in bias.values()) > ITERATE_BIAS:
+            out, bias, method, stats, sim_info = _iterated(arrays, direct, stats, budget=budget, seed=seed, **common)
     else:  # Pi not resolved directly (below threshold): a confidence belt over Pi through the simulator
         out, bias, method, stats, sim_info, belt = _belt(arrays, direct, budget=budget, seed=seed, **common)
     an = analyze_arrays(arrays, modes=modes)
@@ -350,10 +398,13 @@ def _replica_run(arrays, direct, *, pi, noise, n_replicas, seed, spacing, networ
     """Replicas at (pi, noise) and their statistics: direct estimates (raw too) and observables."""
     replicas, sim_info = simulate_like(arrays, direct, spacing=spacing, pi=pi, noise=noise, n_replicas=n_replicas,
                                        seed=seed, network=network, engine=engine, exact_reference=exact_reference)
+    # point estimates only, the stiffness searched from the recording's (the same optimum, to 1e-6 in log)
+    fit_options = {**fit_options, "jackknife": False,
+                   "log_kappa_start": math.log(direct.physical["kappa"].value)}
     pis, ds, raw, obs, mperp, mode_ms = replica_statistics(replicas, network=network, modes=modes,
                                                            fit_options=fit_options)
     return {"Pi": pis, "D": ds, "Pi_raw": raw, "observables": obs, "M_perp": mperp, "mode_ms": mode_ms,
-            "n": len(replicas)}, sim_info
+            "n": len(pis)}, sim_info
 
 
 def _bootstrap(direct, stats):
@@ -383,6 +434,98 @@ def _bootstrap(direct, stats):
         out[name] = Estimate(centre, (centre * math.exp(-q * sd_tot), centre * math.exp(q * sd_tot)),
                              centre * sd_tot, True, "")
     return out, bias, BOOTSTRAP
+
+
+def _iterated(arrays, direct, stats, *, budget, seed, **common):
+    """Indirect inference proper, for a direct estimator whose bias is large (above :data:`ITERATE_BIAS`).
+
+    One bias-correction step assumes the bias is the same at the estimate as at the truth. Far above
+    threshold (polarities turning a good part of a turn between frames) the direct estimate of D
+    can be twice the truth, and its bias depends on the parameters (a faster rotation, a larger Pi,
+    biases D more). Here ``x = log (Pi, D)`` is moved until the replicas' mean log direct estimate
+    ``m(x)`` equals the data's ``x0``, every round with the same seeds (common random numbers, so
+    ``m`` is a smooth function of ``x``): the Jacobian of ``m`` by finite differences at ``x0``
+    (steps of :data:`JACOBIAN_STEP` in log), then Newton steps (at most 0.5 in log) with Broyden
+    updates, at most :data:`MAX_ITERATIONS` of them, until ``m`` is within its Monte-Carlo error or
+    :data:`ITERATE_TOLERANCE` of one replica's spread of ``x0``. The answer is a last Newton step
+    from the round that came closest. The interval maps the replicas' spread of log estimates there
+    through ``J^-1`` (delta method), a Student prediction interval.
+    """
+    x0 = np.log([direct.Pi.value, direct.D.value])
+
+    def run(x):
+        st, info = _replica_run(arrays, direct, pi=float(np.exp(x[0])), noise=float(np.exp(x[1])),
+                                n_replicas=budget, seed=seed, **common)
+        logs = np.log(np.column_stack([st["Pi"], st["D"]]))
+        return st, info, logs[np.all(np.isfinite(logs), axis=1)]
+
+    rounds = []  # (x, m, mc, stats, sim_info, logs)
+
+    def tolerance(r):  # close enough: within the Monte-Carlo error, or half of one replica's spread
+        return np.maximum(r[2], ITERATE_TOLERANCE * r[5].std(0, ddof=1))
+
+    def record(x, st, info, logs):
+        m, mc = logs.mean(0), logs.std(0, ddof=1) / math.sqrt(len(logs))
+        rounds.append((x, m, mc, st, info, logs))
+        return m
+
+    logs0 = np.log(np.column_stack([stats["Pi"], stats["D"]]))
+    logs0 = logs0[np.all(np.isfinite(logs0), axis=1)]
+    if len(logs0) < 3:
+        out, bias, method = _bootstrap(direct, stats)
+        return out, bias, method + " (the iterated correction had too few fitted replicas)", stats, {}
+    m0 = record(x0, stats, {}, logs0)
+    jac = np.empty((2, 2))
+    for j in range(2):
+        xj = x0.copy()
+        xj[j] += JACOBIAN_STEP
+        mj = record(xj, *run(xj))
+        jac[:, j] = (mj - m0) / JACOBIAN_STEP
+    x, m = x0, m0
+    converged = False
+    for _ in range(MAX_ITERATIONS):
+        step = np.clip(_solve(jac, m - x0), -0.5, 0.5)
+        x_new = x - step
+        st, info, logs = run(x_new)
+        if len(logs) < 3:
+            break
+        m_new = record(x_new, st, info, logs)
+        dx, dm = x_new - x, m_new - m
+        jac = jac + np.outer(dm - jac @ dx, dx) / (dx @ dx)
+        x, m = x_new, m_new
+        if np.all(np.abs(m - x0) <= tolerance(rounds[-1])):
+            converged = True
+            break
+    # the round closest to x0 (in units of its tolerance), and a last Newton step from it
+    xb, mb, mcb, st, sim_info, logs = min(rounds, key=lambda r: float(np.max(np.abs(r[1] - x0) / tolerance(r))))
+    tolerance_b = tolerance((xb, mb, mcb, st, sim_info, logs))
+    converged = converged or bool(np.all(np.abs(mb - x0) <= tolerance_b))
+    x_final = xb - np.clip(_solve(jac, mb - x0), -0.5, 0.5)
+    n_ok = len(logs)
+    cov = np.cov(logs.T, ddof=1) * (1 + 1.0 / n_ok)
+    jinv = np.linalg.pinv(jac)
+    sd = np.sqrt(np.maximum(np.diag(jinv @ cov @ jinv.T), 0.0))
+    q = _t95(n_ok)
+    out, bias = {}, {}
+    for j, name in enumerate(("Pi", "D")):
+        centre = float(np.exp(x_final[j]))
+        out[name] = Estimate(centre, (centre * math.exp(-q * sd[j]), centre * math.exp(q * sd[j])), centre * sd[j],
+                             True, "" if converged else
+                             "the iterated bias correction came no closer than "
+                             f"{np.max(np.abs(mb - x0) / tolerance_b):.1f} times its tolerance in {len(rounds)} rounds")
+        bias[name] = {"log_bias": float(x0[j] - x_final[j]), "applied": True, "se": float(mcb[j]),
+                      "rounds": len(rounds), "converged": converged}
+    bias["jacobian"] = jac.tolist()
+    bias["history"] = [{"Pi": float(np.exp(r[0][0])), "D": float(np.exp(r[0][1])),
+                        "mean_log_estimate": r[1].tolist()} for r in rounds]
+    stats = {**st, "n": budget * len(rounds)}
+    sim_info = {**sim_info, "rounds": len(rounds)}
+    return out, bias, ITERATED, stats, sim_info
+
+
+def _solve(jac, residual):
+    """``jac^-1 residual``, least squares when ``jac`` is singular."""
+    return np.linalg.lstsq(jac, residual, rcond=None)[0]
 
 
 def _t95(n: int) -> float:
