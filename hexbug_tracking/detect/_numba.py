@@ -33,12 +33,9 @@ from .rings import (
     QUANTIZATION_VARIANCE,
     RAY_STEP_PX,
     RECAST_PX,
-    polarity_stride,
 )
 
 __all__ = ["measure_rings_numba"]
-
-_polarity_stride = nb.njit(polarity_stride)
 
 _N_OUT = len(MEASURED_KEYS)
 
@@ -526,10 +523,9 @@ def _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in, marker, tol, has_marker, h
     tol2 = (tol * (1.0 + 1e-6)) ** 2
     n_in = 0
     s = msx = msy = 0.0
-    stride = _polarity_stride(r_in)
-    for j in range(0, ny, stride):
+    for j in range(ny):
         dy = y0 + j - cy
-        for i in range(0, nx, stride):
+        for i in range(nx):
             dx = x0 + i - cx
             if dx * dx + dy * dy < r_lim * r_lim:
                 yi, xi = y0 + j, x0 + i
@@ -596,7 +592,7 @@ def _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in, marker, tol, has_marker, h
     out[14] = math.hypot(a, c) / max(m20 + m02, 1e-12)
     out[16] = math.sqrt(noise2 * sens)
     if colour:
-        out[13] = s * stride * stride  # in pixels of the frame
+        out[13] = s
         if s > 0:
             out[11] = msx / s
             out[12] = msy / s

@@ -77,10 +77,6 @@ FLOOR_SAMPLES = 64
 #: ... this far inside the inner wall: max(FLOOR_INSET_PX, FLOOR_INSET * r_in) pixels.
 FLOOR_INSET_PX = 1.5
 FLOOR_INSET = 0.1
-#: The body is measured on every k-th pixel of every k-th row inside a ring, k = r_in / this (at
-#: least 1): a ring of inner radius 32 px or more is read on a grid of step 2 or more, still ~800
-#: pixels, which keeps the body axis within its own noise (see :func:`polarity_stride`).
-POLARITY_STRIDE_RADIUS = 16.0
 
 
 #: What :func:`~hexbug_tracking.detect.measure.measure_rings` returns for each ring, in the kernel's order.
@@ -341,17 +337,6 @@ def _refine_one(gray, cx, cy, model, n_angles, iterations):
     return out
 
 
-def polarity_stride(r_in: float) -> int:
-    """Step (pixels) of the grid of pixels the body is measured on inside a ring of inner radius ``r_in``.
-
-    Examples
-    --------
-    >>> polarity_stride(12.0), polarity_stride(36.0), polarity_stride(50.0)
-    (1, 2, 3)
-    """
-    return max(1, int(r_in / POLARITY_STRIDE_RADIUS))
-
-
 def pixel_colours(frame, gray, ys, xs) -> np.ndarray:
     """Colour values (M, C) of the pixels (ys, xs): B, G, R of a BGR frame, Y, U, V of a
     :class:`~hexbug_tracking.io.video.PlanarFrame` (each pixel's chroma sample of its 2 x 2 block), or
@@ -363,7 +348,7 @@ def pixel_colours(frame, gray, ys, xs) -> np.ndarray:
     return np.asarray(gray)[ys, xs].astype(np.float64)[:, None]
 
 
-def inner_disc(frame, gray, cx, cy, r_in, stride=1):
+def inner_disc(frame, gray, cx, cy, r_in):
     """The pixels inside a ring and its floor colour: what the body axis and the marker are measured on.
 
     Parameters
@@ -373,9 +358,6 @@ def inner_disc(frame, gray, cx, cy, r_in, stride=1):
     gray : (H, W) array
     cx, cy, r_in : float
         Ring centre and inner radius (pixels).
-    stride : int
-        Every ``stride``-th pixel of every ``stride``-th row of the ring's bounding box (its top left
-        pixel first) is taken.
 
     Returns
     -------
@@ -400,7 +382,7 @@ def inner_disc(frame, gray, cx, cy, r_in, stride=1):
         return None
     samples = pixel_colours(frame, gray, fy[in_frame], fx[in_frame])
     floor = np.median(samples, axis=0)
-    yy, xx = np.mgrid[y0:y1 + 1:stride, x0:x1 + 1:stride]
+    yy, xx = np.mgrid[y0:y1 + 1, x0:x1 + 1]
     dx, dy = xx - cx, yy - cy
     inside = dx * dx + dy * dy < r_lim * r_lim
     values = pixel_colours(frame, gray, yy[inside], xx[inside])
@@ -420,8 +402,7 @@ def _polarity_one(frame, gray, cx, cy, r_in, marker, tolerance, hidden_start=0.0
     """
     result = dict(phi=np.nan, bx=np.nan, by=np.nan, mx=np.nan, my=np.nan, marker_weight=0.0, elong=np.nan,
                   sigma_theta=np.nan, floor_outliers=np.nan)
-    stride = polarity_stride(r_in)
-    disc = inner_disc(frame, gray, cx, cy, r_in, stride)
+    disc = inner_disc(frame, gray, cx, cy, r_in)
     if disc is None or not len(disc["dx"]):
         return result
     dx, dy, b = disc["dx"], disc["dy"], disc["distance"]
@@ -449,7 +430,7 @@ def _polarity_one(frame, gray, cx, cy, r_in, marker, tolerance, hidden_start=0.0
         dist = np.sqrt(((disc["colour"].astype(np.float32) - np.asarray(marker, np.float32)) ** 2).sum(axis=1))
         mw = np.clip(1.0 - dist / tolerance, 0, None)
         s = mw.sum()
-        result["marker_weight"] = float(s) * stride * stride  # in pixels of the frame
+        result["marker_weight"] = float(s)
         if s > 0:
             result.update(mx=(mw * dx).sum() / s, my=(mw * dy).sum() / s)
     return result
