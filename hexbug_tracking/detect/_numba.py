@@ -784,8 +784,8 @@ def _measure_all(g, c0, c1, c2, s1, s2, n_ch, centres, radii, sign, contrast0, f
             if len(dist) < side * side:
                 dist, sel = np.empty(side * side), np.empty(side * side)
                 offx, offy = np.empty(side * side), np.empty(side * side)
-            _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in0, markers[i], tols[i], tols[i] > 0, gap_start, hidden, dist,
-                      sel, offx, offy, out[i])
+            _polarity(c0, c1, c2, s1, s2, n_ch, cx, cy, r_in0, markers[i], tols[i], tols[i] > 0, gap_start, hidden,
+                      dist, sel, offx, offy, out[i])
     return out, sink
 
 

@@ -342,7 +342,8 @@ def pixel_colours(frame, gray, ys, xs) -> np.ndarray:
     :class:`~hexbug_tracking.io.video.PlanarFrame` (each pixel's chroma sample of its 2 x 2 block), or
     the grey level (C = 1) when ``frame`` is None or grey."""
     if isinstance(frame, PlanarFrame):
-        return np.column_stack([frame.y[ys, xs], frame.u[ys // 2, xs // 2], frame.v[ys // 2, xs // 2]]).astype(np.float64)
+        planes = (frame.y[ys, xs], frame.u[ys // 2, xs // 2], frame.v[ys // 2, xs // 2])
+        return np.column_stack(planes).astype(np.float64)
     if frame is not None and np.ndim(frame) == 3:
         return frame[ys, xs].astype(np.float64)
     return np.asarray(gray)[ys, xs].astype(np.float64)[:, None]

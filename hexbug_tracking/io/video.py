@@ -52,7 +52,8 @@ class PlanarFrame:
 
     Examples
     --------
-    >>> f = PlanarFrame(np.full((4, 6), 81, np.uint8), np.full((2, 3), 90, np.uint8), np.full((2, 3), 240, np.uint8))
+    >>> f = PlanarFrame(np.full((4, 6), 81, np.uint8), np.full((2, 3), 90, np.uint8),
+    ...                 np.full((2, 3), 240, np.uint8))
     >>> f.shape, f.to_bgr()[0, 0].tolist(), f.full()[3, 5].tolist()
     ((4, 6), [0, 0, 254], [81, 90, 240])
     """
@@ -66,8 +67,8 @@ class PlanarFrame:
 
     def to_bgr(self) -> np.ndarray:
         """(H, W, 3) uint8 BGR (OpenCV's BT.601 conversion)."""
-        h, w = self.y.shape
-        i420 = np.concatenate([self.y, np.ascontiguousarray(self.u).reshape(-1, w), np.ascontiguousarray(self.v).reshape(-1, w)])
+        w = self.y.shape[1]
+        i420 = np.concatenate([self.y] + [np.ascontiguousarray(c).reshape(-1, w) for c in (self.u, self.v)])
         return cv2.cvtColor(i420, cv2.COLOR_YUV2BGR_I420)
 
     def colour(self, bgr) -> tuple[float, float, float]:
