@@ -7,9 +7,13 @@ positions) with known (Pi, D); for each setting, several seeds:
 1. direct estimate vs number of frames: median |relative error| of Pi and D, the median relative
    standard error the fit reports, and the wall time of the direct estimate;
 2. step 2 vs simulation budget (replicas): median |error| of the refined values, the width of the
-   95 % interval, and the wall time.
+   95 % interval, and the wall time;
+3. the regimes where the direct estimate is weak (below threshold, fast rotation far above it) against
+   the record length: how often Pi is identifiable, the coverage of the intervals, the direct and the
+   fitted errors.
 
-Writes ``fit_vs_frames.csv``, ``fit_vs_budget.csv`` and ``fit_accuracy.png`` into ``outdir``. CPU times
+Writes ``fit_vs_frames.csv``, ``fit_vs_budget.csv``, ``fit_regimes.csv`` and ``fit_accuracy.png`` into
+``outdir``. CPU times
 on one core (a single-threaded BLAS, as issue 17 measures them).
 """
 
@@ -33,13 +37,13 @@ __all__ = ["main"]
 CASES = [(0.053, 6e-3), (0.3, 0.1)]   # above Pi_c: the NICA regime of Fig. 2 and a high-noise one
 
 
-def _tracks(pi, noise, frames, seed, replicas):
+def _tracks(pi, noise, frames, seed, replicas, save_every=20, burn_frames=0):
     from hexbug_tracking.lattice import Ladder
     from modelfit.model.simulate import simulate_ladder, trajectory_to_tracks
 
     net = Ladder(2, 12, 1.28, spacing=10.0)
-    traj = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=20 * (frames - 1), save_every=20, seed=seed,
-                           replicas=replicas)
+    traj = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=save_every * (frames - 1), save_every=save_every,
+                           seed=seed, replicas=replicas, burn_in=save_every * burn_frames)
     return [trajectory_to_tracks(traj, net, run=r) for r in range(replicas)]
 
 
@@ -92,6 +96,44 @@ def bench_budget(budgets, seeds, frames):
     return pd.DataFrame(rows)
 
 
+#: Regimes where the direct estimate is weak: below threshold (Pi = 0.3 Pi_c, D = 0.01: the direct route
+#: cannot resolve Pi, the simulator's confidence belt may) and the collective rotation far above it
+#: (Pi = 100 omega_1^2, D = 0.01, a frame every 2.5 time units: the polarities turn ~0.09 turn per frame and
+#: the direct D is biased; step 2 iterates it away). (name, Pi, D, steps of dt = 0.01 per frame)
+REGIMES = [("below threshold", 0.0136, 0.01, 20), ("fast rotation", 100 * 0.012713, 0.01, 250)]
+
+
+def bench_regimes(frames_list, seeds, budget=8):
+    """Per regime and record length: how often Pi is identifiable, the coverage of the 95 % intervals and
+    the median |error| of the direct estimate and of the fit (step 2) over the seeds."""
+    from modelfit.fit.pipeline import fit_tracks
+
+    rows = []
+    for name, pi, noise, save_every in REGIMES:
+        for frames in frames_list:
+            tables = _tracks(pi, noise, frames, seed=500 + frames, replicas=seeds, save_every=save_every,
+                             burn_frames=max(1, int(200 / (0.01 * save_every))))
+            fits, cpus = [], []
+            for i, t in enumerate(tables):
+                c0 = time.process_time()
+                fits.append(fit_tracks(t, budget=budget, seed=i))
+                cpus.append(time.process_time() - c0)
+            row = {"regime": name, "Pi": pi, "D": noise, "frames": frames, "seeds": seeds, "budget": budget}
+            for q, truth in (("Pi", pi), ("D", noise)):
+                ests = [getattr(f, q) for f in fits]
+                row[f"identifiable_{q}"] = float(np.mean([bool(e) and np.isfinite(e.interval[1]) for e in ests]))
+                row[f"coverage_{q}"] = float(np.mean([e.interval[0] <= truth <= e.interval[1] for e in ests]))
+                for key, found in ((f"median_abs_err_{q}", ests), (f"median_abs_err_{q}_direct",
+                                                                   [getattr(f.direct, q) for f in fits])):
+                    errors = [abs(e.value / truth - 1) for e in found if e]  # the seeds where it was resolved
+                    row[key] = float(np.median(errors)) if errors else np.nan
+            row["methods"] = "; ".join(sorted({f.indirect.interval_method.split(" (")[0] for f in fits}))
+            row["cpu_seconds"] = float(np.median(cpus))
+            rows.append(row)
+            print(rows[-1], flush=True)
+    return pd.DataFrame(rows)
+
+
 def _figure(frames_df, budget_df, path):
     from matplotlib.figure import Figure
 
@@ -126,13 +168,16 @@ def main(quick: bool = False, outdir=None) -> dict:
     if quick:
         frames_df = bench_frames([1000, 3000], seeds=2)
         budget_df = bench_budget([0, 4], seeds=2, frames=3000)
+        regimes_df = bench_regimes([1000], seeds=2, budget=4)
     else:
         frames_df = bench_frames([1000, 3000, 10_000, 30_000], seeds=8)
         budget_df = bench_budget([0, 4, 8, 16], seeds=4, frames=10_000)
+        regimes_df = bench_regimes([1000, 3000, 10_000], seeds=6)
     frames_df.to_csv(outdir / "fit_vs_frames.csv", index=False)
     budget_df.to_csv(outdir / "fit_vs_budget.csv", index=False)
+    regimes_df.to_csv(outdir / "fit_regimes.csv", index=False)
     _figure(frames_df, budget_df, outdir / "fit_accuracy.png")
-    return {"frames": frames_df, "budget": budget_df}
+    return {"frames": frames_df, "budget": budget_df, "regimes": regimes_df}
 
 
 if __name__ == "__main__":

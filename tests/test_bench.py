@@ -90,9 +90,29 @@ def test_failing_missing_and_slow_benchmarks_are_reported_and_do_not_hide_the_ot
     assert (out / "report" / "sweep_speed.png").stat().st_size > 1000
 
 
+def test_full_only_benchmarks_run_with_full_at_their_full_size(tmp_path):
+    scripts = tmp_path / "scripts"
+    scripts.mkdir()
+    _script(scripts / "sizes.py", """
+        from pathlib import Path
+        def main(quick, outdir, full=False):
+            Path(outdir, "size.txt").write_text("quick" if quick else "full" if full else "default")
+    """)
+    benches = (Benchmark("hours", "sizes.py", "Hours", full_only=True),)
+    out = tmp_path / "out"
+    run_bench(out, scripts_dir=scripts, benchmarks=benches, echo=None)
+    run = json.loads((out / "report" / "runs.json").read_text())["runs"][0]
+    assert run["status"] == "not run" and "--full" in run["note"]
+    run_bench(out, scripts_dir=scripts, benchmarks=benches, echo=None, full=True)
+    assert (out / "report" / "hours" / "size.txt").read_text() == "full"
+    run_bench(out, scripts_dir=scripts, benchmarks=benches, echo=None, only=["hours"])
+    assert (out / "report" / "hours" / "size.txt").read_text() == "default"
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--only", "simulator"], "unknown benchmark 'simulator'"),
     (["--timeout", "0"], "--timeout must be > 0"),
+    (["--quick", "--full"], "--quick and --full exclude each other"),
 ])
 def test_bad_options(tmp_path, capsys, argv, message):
     assert hexbug(["bench", "-o", str(tmp_path), *argv]) == 2
@@ -125,9 +145,10 @@ def check_report(out):
     runs = {r["benchmark"]: r for r in summary["runs"]}
     from modelfit.bench.run import benchmarks_dir
 
-    for b in BENCHMARKS:  # every benchmark whose script exists ran to the end
+    for b in BENCHMARKS:  # every benchmark whose script exists ran to the end (the hours-long ones: --full only)
         exists = (benchmarks_dir() / b.script).is_file()
-        assert runs[b.name]["status"] == ("ok" if exists else "missing"), runs[b.name]
+        expected = "not run" if b.full_only else "ok" if exists else "missing"
+        assert runs[b.name]["status"] == expected, runs[b.name]
     head = summary["headline"]
     assert head and all(v is not None and math.isfinite(v) for v in head.values()), head
     # the summary table of the report shows the same finite numbers

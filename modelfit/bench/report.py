@@ -467,6 +467,18 @@ def _fit_section(d: Path, figdir: Path, stamp: str, quick: bool):
             "the same run.", "", f"![fit Pareto](report/{figs[0]})", "",
             "Data length:", "", markdown_table(fr.drop(columns="case")), "", "Simulation budget:", "",
             markdown_table(bu.drop(columns="case"))]
+    if (d / "fit_regimes.csv").exists():
+        rg = pd.read_csv(d / "fit_regimes.csv")
+        for r in rg.itertuples():
+            head[f"fit, {r.regime}, {int(r.frames)} frames: fraction of seeds with Pi identifiable"] = float(
+                r.identifiable_Pi)
+            head[f"fit, {r.regime}, {int(r.frames)} frames: coverage of the 95 % interval of D"] = float(r.coverage_D)
+        text += ["", "Where the direct estimate is weak, against the record length (budget "
+                 f"{int(rg.budget.iloc[0])}): below threshold the direct route cannot resolve Pi and the "
+                 "simulator's confidence belt gives a finite interval when the record holds the information "
+                 "(`identifiable_Pi`: a finite upper bound); far above threshold, with the polarities turning a "
+                 "good part of a turn between frames, the direct D is biased (`median_abs_err_D_direct`) and "
+                 "step 2's iterated correction removes it.", "", markdown_table(rg)]
     return "\n".join(text), head, figs
 
 
@@ -613,9 +625,29 @@ def _structure_section(d: Path, figdir: Path, stamp: str, quick: bool):
     return "\n".join(text), head, []
 
 
+def _fit_video_section(d: Path, figdir: Path, stamp: str, quick: bool):
+    table = pd.read_csv(d / "fit_video_summary.csv")
+    head = {}
+    for r in table[table.exposure.astype(str) == "all"].itertuples():
+        for q in ("Pi", "D"):
+            head[f"fit on tracked video, {r.regime}, {r.fit} fit: coverage of the 95 % interval of {q} "
+                 f"({r.n} fits)"] = float(getattr(r, f"coverage_{q}"))
+            head[f"fit on tracked video, {r.regime}, {r.fit} fit: median relative error of {q}"] = float(
+                getattr(r, f"median_abs_err_{q}"))
+    text = ["Camera-like scenes (H.264, optical blur, sensor noise, motion blur over exposures 0, 0.5 and 1 of "
+            "the frame interval) of the noise-induced oscillation and of the collective rotation far above "
+            "threshold, rendered, tracked with `hexbug track` and fitted (see `bench_fit_video.py`): `camera` is "
+            "`hexbug fit` as it is, `naive` the fit without the exposure model (`--noise-correction off --exposure "
+            "0`), `truth` the same seeds' exact truth tables. Per setting: the median |relative error|, the "
+            "coverage of the 95 % intervals with its Clopper-Pearson band, and the error relative to the truth "
+            "fit's (the goal: within 1.2x, coverage consistent with 95 %).", "",
+            markdown_table(table.drop(columns=["wall_s_total", "cpu_s_per_video"], errors="ignore"))]
+    return "\n".join(text), head, []
+
+
 SECTIONS = {"simulate": _sim_section, "track": _track_section, "scenes": _scene_section, "fit": _fit_section,
             "sweep": _sweep_section, "modes": _modes_section, "memory": _memory_section,
-            "structure": _structure_section}
+            "structure": _structure_section, "fit_video": _fit_video_section}
 
 
 def _summary_figure(outdir: Path, sec_data: dict, stamp: str, quick: bool) -> str | None:

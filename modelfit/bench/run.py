@@ -47,11 +47,15 @@ class Benchmark:
         File name in the benchmarks folder; it defines ``main(quick, outdir)``.
     title : str
         Section title in the report.
+    full_only : bool
+        Runs only with ``hexbug bench --full`` (or when named by ``--only``): its full size costs a
+        CPU-hour or more, so the default run leaves it out.
     """
 
     name: str
     script: str
     title: str
+    full_only: bool = False
 
 
 #: The benchmarks, in the order they run and appear in the report.
@@ -65,17 +69,24 @@ BENCHMARKS = (
     Benchmark("memory", "bench_memory.py", "Memory: peak resident memory of hexbug track and hexbug fit"),
     Benchmark("structure", "bench_structure.py",
               "Structure: hexbug fit with the ideal, the measured and the separate-stiffness structure"),
+    Benchmark("fit_video", "bench_fit_video.py",
+              "Fit on tracked video: coverage of the intervals end to end (camera, exposure, regimes)", full_only=True),
 )
 
-#: Run one benchmark's ``main`` in a fresh interpreter: argv = script, quick (0/1), outdir.
+#: Run one benchmark's ``main`` in a fresh interpreter: argv = script, size (quick, default or full),
+#: outdir; ``main(quick, outdir)``, or ``main(False, outdir, full=True)`` at the full size when it takes it.
 _RUNNER = """
-import runpy, sys
-script, quick, outdir = sys.argv[1], sys.argv[2] == "1", sys.argv[3]
-sys.path.insert(0, __import__("os").path.dirname(script))
-module = runpy.run_path(script, run_name="hexbug_bench_" + __import__("os").path.basename(script)[:-3])
-if not callable(module.get("main")):
+import inspect, os, runpy, sys
+script, size, outdir = sys.argv[1:4]
+sys.path.insert(0, os.path.dirname(script))
+module = runpy.run_path(script, run_name="hexbug_bench_" + os.path.basename(script)[:-3])
+main = module.get("main")
+if not callable(main):
     raise SystemExit("BENCH-ERROR: " + script + " defines no main(quick, outdir)")
-module["main"](quick, outdir)
+if size == "full" and "full" in inspect.signature(main).parameters:
+    main(False, outdir, full=True)
+else:
+    main(size == "quick", outdir)
 """
 
 
@@ -96,13 +107,15 @@ def _last_error(log: str) -> str:
 
 
 def run_benchmark(bench: Benchmark, *, quick: bool, outdir: str | os.PathLike, scripts_dir: str | os.PathLike,
-                  timeout: float) -> dict:
+                  timeout: float, full: bool = False) -> dict:
     """Run one benchmark's ``main(quick, outdir)`` in a fresh Python process.
 
     Parameters
     ----------
     bench : Benchmark
     quick : bool
+    full : bool
+        The full size: ``main(False, outdir, full=True)`` when the script's ``main`` takes ``full``.
     outdir : path
         Where the script writes its CSV and PNG files (and where ``log.txt`` goes).
     scripts_dir : path
@@ -127,7 +140,8 @@ def run_benchmark(bench: Benchmark, *, quick: bool, outdir: str | os.PathLike, s
     env = {**os.environ, "MPLBACKEND": "Agg", "PYTHONUNBUFFERED": "1"}
     t0 = time.perf_counter()
     with LoadSampler() as sampler, open(log_path, "w") as log:
-        proc = subprocess.Popen([sys.executable, "-c", _RUNNER, str(script.resolve()), "1" if quick else "0",
+        proc = subprocess.Popen([sys.executable, "-c", _RUNNER, str(script.resolve()),
+                                 "quick" if quick else "full" if full else "default",
                                  str(outdir.resolve())], stdout=log, stderr=subprocess.STDOUT, env=env,
                                 cwd=script.resolve().parents[1], start_new_session=True)
         try:
@@ -149,7 +163,8 @@ def run_benchmark(bench: Benchmark, *, quick: bool, outdir: str | os.PathLike, s
 
 
 def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scripts_dir=None,
-              timeout: float | None = None, benchmarks=BENCHMARKS, echo=print, report_only: bool = False) -> Path:
+              timeout: float | None = None, benchmarks=BENCHMARKS, echo=print, report_only: bool = False,
+              full: bool = False) -> Path:
     """Run the benchmarks and write ``OUTDIR/REPORT.md`` with its figures under ``OUTDIR/report/``.
 
     Parameters
@@ -158,12 +173,15 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
         Report folder (created). Each benchmark writes into ``OUTDIR/report/<name>/``.
     quick : bool
         The small settings of every script (a few minutes in all), for smoke tests.
+    full : bool
+        Also the benchmarks marked ``full_only``, at their full size (hours of CPU).
     only : sequence of str, optional
         Names of the benchmarks to run (default all); the others are listed as not run.
     scripts_dir : path, optional
         Folder of the benchmark scripts (default :func:`benchmarks_dir`).
     timeout : float, optional
-        Seconds allowed to each benchmark (default 900 with ``quick``, 2400 otherwise).
+        Seconds allowed to each benchmark (default 900 with ``quick``, 2400 otherwise, 4 hours with
+        ``full``).
     benchmarks : sequence of Benchmark
     echo : callable
         Progress messages (``print``; ``None`` for silence).
@@ -205,7 +223,9 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
         raise ParameterError(f"no benchmarks folder at {scripts_dir}: run from a source checkout or give --scripts")
     if timeout is not None and not timeout > 0:
         raise ParameterError(f"--timeout must be > 0 seconds, got {timeout}")
-    timeout = timeout if timeout is not None else (900.0 if quick else 2400.0)
+    if quick and full:
+        raise ParameterError("--quick and --full exclude each other")
+    timeout = timeout if timeout is not None else (900.0 if quick else 14400.0 if full else 2400.0)
     echo = echo or (lambda *a, **k: None)
     saved = outdir / "report" / "runs.json"
     if report_only:
@@ -224,6 +244,12 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     runs = []
     t0 = time.perf_counter()
     for bench in benchmarks:
+        if bench.full_only and not full and not (only and bench.name in only):
+            runs.append({"name": bench.name, "script": bench.script, "status": "not run",
+                         "note": "runs with hexbug bench --full (hours of CPU) or --only " + bench.name,
+                         "seconds": 0.0, "load": {"mean": np.nan, "max": np.nan},
+                         "outdir": str(outdir / "report" / bench.name)})
+            continue
         if only and bench.name not in only:
             kept = earlier.get(bench.name)
             if kept is not None and kept["status"] != "not run" and (outdir / "report" / bench.name).is_dir():
@@ -239,7 +265,7 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
         if stale.is_dir():  # results of an earlier run must not pass for this one's
             shutil.rmtree(stale)
         r = run_benchmark(bench, quick=quick, outdir=outdir / "report" / bench.name, scripts_dir=scripts_dir,
-                          timeout=timeout)
+                          timeout=timeout, full=full)
         runs.append(r)
         echo(f"[bench] {bench.name}: {r['status']} in {r['seconds']:.0f} s (load {r['load']['mean']:.1f})"
              + (f" -- {r['note']}" if r["note"] else ""), flush=True)
