@@ -197,3 +197,16 @@ def test_numpy_engine_gives_the_same_fit():
     assert b.D.value == pytest.approx(a.D.value, rel=1e-9)
     with pytest.raises(Exception, match="engine"):
         fit_direct(table, engine="gpu")
+
+
+def test_replica_shortcuts_give_the_same_point_estimate():
+    """Step 2's replicas are fitted without the jackknife and with the stiffness searched near a start:
+    the same point estimates as the full direct fit."""
+    table = simulated_tracks(0.3, 0.1, frames=1500, save_every=20, seed=4)
+    full = fit_direct(table)
+    start = math.log(full.physical["kappa"].value) + 0.1
+    quick = fit_direct(table, jackknife=False, log_kappa_start=start)
+    assert quick.physical["kappa"].value == pytest.approx(full.physical["kappa"].value, rel=1e-5)
+    assert quick.Pi.value == pytest.approx(full.Pi.value, rel=1e-5)
+    assert quick.D.value == pytest.approx(full.D.value, rel=1e-5)
+    assert quick.Pi.se == 0.0 and full.Pi.se > 0

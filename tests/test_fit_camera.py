@@ -81,6 +81,26 @@ def test_replicas_are_recorded_like_the_camera():
     assert doc["interval_method"] == BOOTSTRAP and doc["noise_model"]["exposure_source"].startswith("given")
 
 
+def test_replicas_do_not_depend_on_how_many_are_simulated_together(monkeypatch):
+    """Replica r is seeded by stream r whether it is simulated alone or in a batch of the simulator's
+    vectorised path (and the batches stream: one in memory at a time)."""
+    import modelfit.fit.indirect as indirect
+    from hexbug_tracking.lattice import Ladder
+
+    table = camera_tracks(0.3, 0.1, frames=300, exposure=0.5, sigma_px=0.3, seed=10)
+    arrays, direct = tracks_to_arrays(table), fit_direct(table)
+    kw = dict(spacing=10.0, pi=0.3, noise=0.1, n_replicas=5, seed=7, network=Ladder(2, 12, 1.28),
+              exact_reference=False)
+    batched, info = indirect.simulate_like(arrays, direct, **kw)
+    batched = list(batched)
+    monkeypatch.setattr(indirect, "MAX_REPLICA_BATCH", 1)
+    alone, info1 = indirect.simulate_like(arrays, direct, **kw)
+    assert info["replicas_per_call"] == 5 and info1["replicas_per_call"] == 1
+    for a, b in zip(batched, alone, strict=True):
+        np.testing.assert_array_equal(a.positions, b.positions)
+        np.testing.assert_array_equal(a.theta, b.theta)
+
+
 def test_interval_method_names_what_was_done():
     table = simulated_tracks(0.3, 0.1, frames=1500, save_every=20, seed=3)
     assert fit_document(fit_tracks(table, budget=0))["interval_method"] == JACKKNIFE
@@ -241,3 +261,24 @@ def test_the_samples_bias_comes_from_the_codec_not_the_tracker():
                       crf=h264_crf(scene.camera["quality"]))
     slope, corr = statistics(path)
     assert slope < 0.992 and corr < -0.15
+
+
+@pytest.mark.slow
+def test_fit_on_tracked_video_with_full_exposure_motion_blur():
+    """End to end (bench_fit_video's own scene, render -> hexbug track -> hexbug fit), the noise-induced
+    oscillation filmed with the shutter open the whole frame interval: the naive fit's D is biased by
+    about -45 %, the camera fit removes most of it, the same seeds' truth tables fit within 3 %.
+    (The camera fit is still -6..-8 % off in D here, and its Pi interval can miss: the goal of 1.2x the
+    truth fit's error and nominal coverage is not reached yet.)"""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_fit_video import one_seed
+
+    rows = [r for seed in (200, 201) for r in one_seed(("nica", 1.0, seed, 1500, 8))]
+    by_fit = {name: [r for r in rows if r["fit"] == name] for name in ("camera", "naive", "truth")}
+    err = {name: np.array([r["D"] / r["D_true"] - 1 for r in group]) for name, group in by_fit.items()}
+    assert np.all(err["naive"] < -0.3)                     # the hard case: exposure averaging happened
+    assert np.all(np.abs(err["camera"]) < 0.12) and np.all(np.abs(err["camera"]) < np.abs(err["naive"]) / 3)
+    assert np.all(np.abs(err["truth"]) < 0.03)
+    for r in by_fit["truth"]:
+        assert r["Pi_lo"] <= r["Pi_true"] <= r["Pi_hi"], r
+    assert all(r["track_found"] > 0.99 for r in rows)

@@ -449,7 +449,8 @@ def _iterated(arrays, direct, stats, *, budget, seed, **common):
     updates, at most :data:`MAX_ITERATIONS` of them, until ``m`` is within its Monte-Carlo error or
     :data:`ITERATE_TOLERANCE` of one replica's spread of ``x0``. The answer is a last Newton step
     from the round that came closest. The interval maps the replicas' spread of log estimates there
-    through ``J^-1`` (delta method), a Student prediction interval.
+    and the Monte-Carlo error of their mean through ``J^-1`` (delta method), adds the last step as the
+    error of the root, and is a Student prediction interval.
     """
     x0 = np.log([direct.Pi.value, direct.D.value])
 
@@ -500,11 +501,15 @@ def _iterated(arrays, direct, stats, *, budget, seed, **common):
     xb, mb, mcb, st, sim_info, logs = min(rounds, key=lambda r: float(np.max(np.abs(r[1] - x0) / tolerance(r))))
     tolerance_b = tolerance((xb, mb, mcb, st, sim_info, logs))
     converged = converged or bool(np.all(np.abs(mb - x0) <= tolerance_b))
-    x_final = xb - np.clip(_solve(jac, mb - x0), -0.5, 0.5)
+    last_step = np.clip(_solve(jac, mb - x0), -0.5, 0.5)
+    x_final = xb - last_step
     n_ok = len(logs)
+    # the spread of one estimate (a new draw: 1 + 1/n), the Monte-Carlo error of the replicas' mean and
+    # the last Newton step (how well the root is known), all mapped through J^-1
     cov = np.cov(logs.T, ddof=1) * (1 + 1.0 / n_ok)
     jinv = np.linalg.pinv(jac)
-    sd = np.sqrt(np.maximum(np.diag(jinv @ cov @ jinv.T), 0.0))
+    var = np.diag(jinv @ (cov + np.diag(mcb ** 2)) @ jinv.T) + last_step ** 2
+    sd = np.sqrt(np.maximum(var, 0.0))
     q = _t95(n_ok)
     out, bias = {}, {}
     for j, name in enumerate(("Pi", "D")):
