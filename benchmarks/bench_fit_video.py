@@ -8,7 +8,8 @@ tracked (``hexbug track``, the exposure given as a lab would) and fitted three w
 - ``camera``: ``hexbug fit`` as it is (covariance-based estimator, replicas recorded like the camera);
 - ``naive``: the plain variance of the angle increments and replicas without exposure averaging
   (``--noise-correction off --exposure 0``): what a fit that ignores the camera gives;
-- ``truth``: the same fit of the scene's exact ``truth.parquet`` (no camera at all): the reference
+- ``truth``: the same fit of the scene's exact ``truth.parquet`` (no camera at all: its states are the
+  instants at the middle of each exposure, its exposure 0): the reference
   accuracy of these seeds.
 
 Frames of 640 x 368 pixels at 5 px/cm (rings of 14 px outer radius, inside the tracker's range of

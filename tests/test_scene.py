@@ -364,6 +364,10 @@ def test_motion_blur_averages_positions_inside_the_exposure():
     mean_img = np.mean([video._draw(p, t, np.ones(6, bool)).copy()
                         for p, t in zip(sub_p, m.angles(motion.sub_theta[3]))], axis=0)
     assert np.allclose(video.get_float_frame(3), mean_img, atol=1e-3)
+    # the truth is the instant at the middle of the exposure, so its table's exposure is 0 (no camera)
+    truth = video.truth()
+    assert tracks_metadata(truth).camera.exposure == 0.0
+    assert np.allclose(truth[truth["frame"] == 3].sort_values("node")[["x", "y"]].to_numpy(), m.positions(motion.u[3]))
 
 
 def test_render_tracks_reproduces_the_scene_frames(tmp_path):

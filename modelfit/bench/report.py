@@ -82,9 +82,10 @@ def _fmt(x) -> str:
     return str(x).replace("|", "/").replace("<", "&lt;").replace(">", "&gt;")  # not read as HTML tags
 
 
-def markdown_table(df: pd.DataFrame, *, max_rows: int = 60) -> str:
-    """A pipe table of ``df`` (numbers to 3 significant digits, NaN as a dash)."""
-    if len(df) > max_rows:
+def markdown_table(df: pd.DataFrame, *, max_rows: int | None = 60) -> str:
+    """A pipe table of ``df`` (numbers to 3 significant digits, NaN as a dash), at most ``max_rows`` rows
+    (None: all)."""
+    if max_rows is not None and len(df) > max_rows:
         df = df.iloc[:max_rows]
     lines = ["| " + " | ".join(_fmt(str(c)) for c in df.columns) + " |", "|" + "---|" * len(df.columns)]
     for row in df.itertuples(index=False):
@@ -469,7 +470,7 @@ def _fit_section(d: Path, figdir: Path, stamp: str, quick: bool):
             markdown_table(bu.drop(columns="case"))]
     if (d / "fit_regimes.csv").exists():
         rg = pd.read_csv(d / "fit_regimes.csv")
-        for r in rg.itertuples():
+        for r in rg.loc[rg.groupby("regime", sort=False).frames.idxmax()].itertuples():  # the longest records
             head[f"fit, {r.regime}, {int(r.frames)} frames: fraction of seeds with Pi identifiable"] = float(
                 r.identifiable_Pi)
             head[f"fit, {r.regime}, {int(r.frames)} frames: coverage of the 95 % interval of D"] = float(r.coverage_D)
@@ -628,7 +629,7 @@ def _structure_section(d: Path, figdir: Path, stamp: str, quick: bool):
 def _fit_video_section(d: Path, figdir: Path, stamp: str, quick: bool):
     table = pd.read_csv(d / "fit_video_summary.csv")
     head = {}
-    for r in table[table.exposure.astype(str) == "all"].itertuples():
+    for r in table[(table.exposure.astype(str) == "all") & (table.fit == "camera")].itertuples():
         for q in ("Pi", "D"):
             head[f"fit on tracked video, {r.regime}, {r.fit} fit: coverage of the 95 % interval of {q} "
                  f"({r.n} fits)"] = float(getattr(r, f"coverage_{q}"))
@@ -767,7 +768,7 @@ def write_report(outdir, runs: list, info: dict, *, benchmarks, quick: bool, tot
              "## Summary", ""]
     if main_fig:
         lines += [f"![main plot](report/{main_fig})", ""]
-    lines += [markdown_table(head_df) if len(head_df) else "No benchmark finished.", "", "## Benchmarks run", "",
+    lines += [markdown_table(head_df, max_rows=None) if len(head_df) else "No benchmark finished.", "", "## Benchmarks run", "",
               markdown_table(pd.DataFrame(statuses)), ""]
     text = "\n".join(lines + sections)
     path = outdir / "REPORT.md"

@@ -244,7 +244,7 @@ def run_bench(outdir: str | os.PathLike, *, quick: bool = False, only=None, scri
     runs = []
     t0 = time.perf_counter()
     for bench in benchmarks:
-        if bench.full_only and not full and not (only and bench.name in only):
+        if bench.full_only and not full and not only:
             runs.append({"name": bench.name, "script": bench.script, "status": "not run",
                          "note": "runs with hexbug bench --full (hours of CPU) or --only " + bench.name,
                          "seconds": 0.0, "load": {"mean": np.nan, "max": np.nan},

@@ -265,7 +265,9 @@ class SceneVideo:
         image shows them at ``x + shake_dx``, ``y + shake_dy``); ``theta`` is the Hexbug's
         tail-to-head angle; ``edge_visible`` is the fraction of the ring's outer edge in view and
         ``visible`` is False for a missing node or a ring hidden beyond half its edge, whose ``x``,
-        ``y``, ``theta`` are still the true ones.
+        ``y``, ``theta`` are still the true ones. The states are the instants at the middle of each
+        exposure, so the table's exposure is 0 whatever the camera's (``motion_blur`` in the scene file):
+        a fit of the truth is a fit without a camera.
 
         With a tilted or distorting camera (:mod:`modelfit.scenes.camera`) ``x``, ``y`` and
         ``theta`` are the true centres and headings as the camera's frames show them (the flat ones
@@ -274,8 +276,7 @@ class SceneVideo:
         rest positions in the frames, and ``camera.calibration`` holds the camera and the floor map.
         """
         t_ = len(self.positions)
-        st, cam = self.scene.structure, self.scene.camera
-        blur = [e for e in self.scene.effects if e["type"] == "motion_blur"]
+        cam = self.scene.camera
         columns = {"visible": self.visible, "edge_visible": self.edge_visible}
         if self.chain.shake is not None:
             columns.update(shake_dx=self.chain.shake[:t_, 0], shake_dy=self.chain.shake[:t_, 1])
@@ -289,8 +290,7 @@ class SceneVideo:
             calibration = {"camera": self.view.camera.to_dict(), "floor": floor.to_dict()}
         meta = Metadata(structure=Structure.from_network(scene_network(self.scene)), fps=cam["fps"], units="px",
                         time_unit="s", source=f"hexbug scene {self.scene.source}", producer="hexbug scene",
-                        camera=Camera(exposure=blur[0]["exposure"] if blur else 0.0, px_per_la=self.mapping.px_per_la,
-                                      calibration=calibration),
+                        camera=Camera(exposure=0.0, px_per_la=self.mapping.px_per_la, calibration=calibration),
                         reference_positions=reference, parameters=resolve(self.scene))
         return tracks_from_arrays(positions, theta, meta, columns=columns)
 
