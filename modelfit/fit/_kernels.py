@@ -43,6 +43,20 @@ def grams_numpy(q, p, obs, a, w0, w1, starts):
 
 
 @numba.njit(cache=True)
+def _advance(f, tr, p, t, a, w0, w1):
+    """One step of the response recursion, in place: ``f = a f + w0 p[t-1] + w1 p[t]`` (``f = w1 p[0]``
+    at t = 0) and the transient ``tr = a^t`` (flushed to 0 below 1e-300)."""
+    for m in range(f.size):
+        if t == 0:
+            f[m] = w1[m] * p[0, m]
+        else:
+            f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
+            tr[m] = tr[m] * a[m]
+            if tr[m] < 1e-300:
+                tr[m] = 0.0
+
+
+@numba.njit(cache=True)
 def grams_numba(q, p, obs, a, w0, w1, starts):
     """Compiled kernel of :func:`grams_numpy` (same recursion, same sums)."""
     t_len, k = q.shape
@@ -54,14 +68,7 @@ def grams_numba(q, p, obs, a, w0, w1, starts):
     for t in range(t_len):
         while b + 1 < nb and t >= starts[b + 1]:
             b += 1
-        for m in range(k):
-            if t == 0:
-                f[m] = w1[m] * p[0, m]
-            else:
-                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
-                tr[m] = tr[m] * a[m]
-                if tr[m] < 1e-300:
-                    tr[m] = 0.0
+        _advance(f, tr, p, t, a, w0, w1)
         if obs[t] > 0:
             for m in range(k):
                 qq = q[t, m]
@@ -94,14 +101,8 @@ def fitted_numba(p, a, w0, w1, v0, s):
     f = np.zeros(k)
     tr = np.ones(k)
     for t in range(t_len):
+        _advance(f, tr, p, t, a, w0, w1)
         for m in range(k):
-            if t == 0:
-                f[m] = w1[m] * p[0, m]
-            else:
-                f[m] = a[m] * f[m] + w0[m] * p[t - 1, m] + w1[m] * p[t, m]
-                tr[m] = tr[m] * a[m]
-                if tr[m] < 1e-300:
-                    tr[m] = 0.0
             out[t, m] = v0 * f[m] + s[m] * tr[m]
     return out
 
