@@ -383,7 +383,8 @@ def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwo
         out, bias, method = _bootstrap(direct, stats)
         belt = {}
         if bias and max(abs(b["log_bias"]) for b in bias.values()) > ITERATE_BIAS:
-            out, bias, method, stats, sim_info = _iterated(arrays, direct, stats, budget=budget, seed=seed, **common)
+            out, bias, method, stats, sim_info = _iterated(arrays, direct, stats, sim_info, budget=budget, seed=seed,
+                                                           **common)
     else:  # Pi not resolved directly (below threshold): a confidence belt over Pi through the simulator
         out, bias, method, stats, sim_info, belt = _belt(arrays, direct, budget=budget, seed=seed, **common)
     an = analyze_arrays(arrays, modes=modes)
@@ -436,7 +437,7 @@ def _bootstrap(direct, stats):
     return out, bias, BOOTSTRAP
 
 
-def _iterated(arrays, direct, stats, *, budget, seed, **common):
+def _iterated(arrays, direct, stats, sim_info, *, budget, seed, **common):
     """Indirect inference proper, for a direct estimator whose bias is large (above :data:`ITERATE_BIAS`).
 
     One bias-correction step assumes the bias is the same at the estimate as at the truth. Far above
@@ -470,18 +471,23 @@ def _iterated(arrays, direct, stats, *, budget, seed, **common):
         rounds.append((x, m, mc, st, info, logs))
         return m
 
+    def too_few():
+        out, bias, method = _bootstrap(direct, stats)
+        return out, bias, method + " (the iterated correction had too few fitted replicas)", stats, sim_info
+
     logs0 = np.log(np.column_stack([stats["Pi"], stats["D"]]))
     logs0 = logs0[np.all(np.isfinite(logs0), axis=1)]
     if len(logs0) < 3:
-        out, bias, method = _bootstrap(direct, stats)
-        return out, bias, method + " (the iterated correction had too few fitted replicas)", stats, {}
-    m0 = record(x0, stats, {}, logs0)
+        return too_few()
+    m0 = record(x0, stats, sim_info, logs0)
     jac = np.empty((2, 2))
     for j in range(2):
         xj = x0.copy()
         xj[j] += JACOBIAN_STEP
-        mj = record(xj, *run(xj))
-        jac[:, j] = (mj - m0) / JACOBIAN_STEP
+        st, info, logs = run(xj)
+        if len(logs) < 3:
+            return too_few()
+        jac[:, j] = (record(xj, st, info, logs) - m0) / JACOBIAN_STEP
     x, m = x0, m0
     converged = False
     for _ in range(MAX_ITERATIONS):
