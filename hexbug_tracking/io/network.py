@@ -53,7 +53,7 @@ from ..bending import CLAMP
 from ..errors import LatticeError, ParameterError
 from ..lattice import SpringNetwork, relax, with_bending
 from .files import atomic_write, to_json
-from .schema import Key, read_config
+from .schema import Key, read_config, toml_value
 
 __all__ = ["read_network", "write_network", "network_from_dict", "network_to_dict", "EQUILIBRIUM_RTOL"]
 
@@ -107,23 +107,13 @@ def write_network(network: SpringNetwork, path: str | os.PathLike) -> Path:
     else:
         lines = [f"# spring network: {network.name or 'unnamed'} (hexbug_tracking.io.network)"]
         tables = {k: v for k, v in data.items() if isinstance(v, dict)}
-        lines += [f"{k} = {_toml(v)}" for k, v in data.items() if not isinstance(v, dict)]
+        lines += [f"{k} = {toml_value(v)}" for k, v in data.items() if not isinstance(v, dict)]
         for name, table in tables.items():
             lines.append(f"\n[{name}]")
-            lines += [f"{k} = {_toml(v)}" for k, v in table.items()]
+            lines += [f"{k} = {toml_value(v)}" for k, v in table.items()]
         text = "\n".join(lines) + "\n"
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))
     return path
-
-
-def _toml(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    return "[" + ", ".join(_toml(x) for x in v) + "]"
 
 
 def _compact(values):

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-__all__ = ["Key", "read_config"]
+__all__ = ["Key", "read_config", "toml_value"]
 
 _NAMES = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
 
@@ -143,3 +143,27 @@ def read_config(path, error, what: str) -> dict:
         return json.loads(text) if path.suffix.lower() == ".json" else tomllib.loads(text)
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
         raise error(f"{path}: not a valid {what} file ({type(exc).__name__}: {exc})") from None
+
+
+def toml_value(v) -> str:
+    """A value as TOML writes it (booleans, numbers, strings, arrays, inline tables), for the writers of
+    the files :func:`read_config` reads.
+
+    Examples
+    --------
+    >>> toml_value({"type": "blur", "on": True, "sizes": [1, 2.5]})
+    '{"type" = "blur", "on" = true, "sizes" = [1, 2.5]}'
+    """
+    import json
+
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{json.dumps(k)} = {toml_value(x)}" for k, x in v.items()) + "}"
+    raise TypeError(f"cannot write {type(v).__name__} to TOML")

@@ -62,7 +62,7 @@ import numpy as np
 
 from hexbug_tracking.errors import HexbugError, SceneError
 from hexbug_tracking.io.files import atomic_write
-from hexbug_tracking.io.schema import Key, read_config
+from hexbug_tracking.io.schema import Key, read_config, toml_value
 from hexbug_tracking.io.network import read_network
 from hexbug_tracking.lattice import DEFAULT_PRESTRETCH, SpringNetwork, normal_modes
 from hexbug_tracking.networks import BUILDERS, build_network
@@ -395,20 +395,6 @@ def resolve(scene: Scene) -> dict:
     return json.loads(json.dumps(out))
 
 
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{json.dumps(k)} = {_toml_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
 def write_resolved(scene: Scene, path: str | os.PathLike) -> Path:
     """Write the resolved scene to ``path`` (.toml or .json), atomically; it loads back to the same scene."""
     path = Path(path)
@@ -419,10 +405,10 @@ def write_resolved(scene: Scene, path: str | os.PathLike) -> Path:
         lines = [f"# resolved scene (every default filled in) from {scene.source}"]
         for table in SCHEMA:
             lines.append(f"\n[{table}]")
-            lines += [f"{k} = {_toml_value(v)}" for k, v in data[table].items()]
+            lines += [f"{k} = {toml_value(v)}" for k, v in data[table].items()]
         for e in data["effects"]:
             lines.append("\n[[effects]]")
-            lines += [f"{k} = {_toml_value(v)}" for k, v in e.items()]
+            lines += [f"{k} = {toml_value(v)}" for k, v in e.items()]
         text = "\n".join(lines) + "\n"
     atomic_write(path, lambda tmp: Path(tmp).write_text(text))
     return path
