@@ -33,6 +33,16 @@ def client():
     cluster.close()
 
 
+def test_local_workers_keep_glibc_dynamic_mmap_threshold(client):
+    """The nanny's default MALLOC_TRIM_THRESHOLD_ (fixed 64 KiB) is not set in the workers: a fixed value
+    turns off glibc's dynamic mmap threshold and cost the sweep tasks 8-10 % more CPU (bench_sweep.py)."""
+    import os
+
+    env = client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+    assert len(env) == 2 and set(env.values()) == {None}
+    assert set(client.run(lambda: os.environ.get("OPENBLAS_NUM_THREADS")).values()) == {"1"}  # kept
+
+
 def _observables(table: pd.DataFrame) -> pd.DataFrame:
     return table.drop(columns=COST_COLUMNS).reset_index(drop=True)
 

@@ -171,8 +171,12 @@ def open_client(*, scheduler: str | None = None, workers: int | None = None):
             raise ParameterError(f"cannot reach the Dask scheduler at {scheduler} ({exc}); check the address "
                                  "and that the scheduler is running") from None
     n = workers or os.cpu_count() or 1
-    # no statistical profiler in the workers: its thread samples every 10 ms and costs the tasks CPU
-    with dask.config.set({"distributed.worker.daemon": False, "distributed.worker.profile.enabled": False}):
+    # no statistical profiler in the workers: its thread samples every 10 ms and costs the tasks CPU.
+    # No MALLOC_TRIM_THRESHOLD_ (the nanny sets 64 KiB by default): any fixed value turns off glibc's
+    # dynamic mmap threshold, so every large numpy array of a task is mmap-ed and page-faulted afresh;
+    # it cost the sweep tasks 8-10 % more CPU than the same tasks in one process (bench_sweep.py).
+    with dask.config.set({"distributed.worker.daemon": False, "distributed.worker.profile.enabled": False,
+                          "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         # no dashboard, and its HTTP server on a free port: other clusters may hold 8787
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.CRITICAL,  # no heartbeat noise when the cluster closes
