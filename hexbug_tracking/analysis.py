@@ -38,6 +38,7 @@ from .arrays import TrackArrays, tracks_to_arrays
 from .errors import LatticeError, ParameterError
 from .geometry import LatticeFrame, displacements, polarity_components
 from .io.files import atomic_write, write_json
+from .io.tracks import wrap_angle
 from .lattice import NormalModes, normal_modes
 from .observables import (
     MAX_GAP_FRAMES,
@@ -226,7 +227,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
     start, stop = longest_finite_run(perp_f)
     seg_perp, seg_par = perp_f[start:stop], par_f[start:stop]
     fs = meta.fps
-    increments = np.angle(np.exp(1j * np.diff(theta[start:stop], axis=0)))
+    increments = wrap_angle(np.diff(theta[start:stop], axis=0))
     regime = classify_regime(seg_perp, fs=fs, n_nodes=n, nperseg=nperseg, angular_increments=increments)
     psd_result, peak = regime.psd, regime.peak
 

@@ -205,5 +205,8 @@ def polarity_components(theta, e_par, e_perp) -> np.ndarray:
         ``n_i . e_par`` and ``n_i . e_perp``; NaN where not seen.
     """
     theta = np.asarray(theta, dtype=float)
-    n = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-    return n @ np.vstack([e_par, e_perp]).T
+    cos, sin = np.cos(theta), np.sin(theta)
+    out = np.empty(theta.shape + (2,))
+    out[..., 0] = cos * e_par[0] + sin * e_par[1]
+    out[..., 1] = cos * e_perp[0] + sin * e_perp[1]
+    return out

@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from _fitdata import L, W, simulated_tracks
 
@@ -57,3 +58,13 @@ def test_bootstrap_interval_coverage_over_seeds():
         hits_d += r.D.interval[0] <= 0.1 <= r.D.interval[1]
     print(f"bootstrap coverage over 20 seeds: Pi {hits_pi}/20, D {hits_d}/20")
     assert hits_pi >= 16 and hits_d >= 16
+
+
+def test_leave_one_out_ks_equals_the_plain_two_sample_distance():
+    from modelfit.fit.indirect import _ks, _ks_leave_one_out
+
+    rng = np.random.default_rng(8)
+    samples = [np.round(rng.normal(0.1 * i, 1.0, 300 + 17 * i), 1) for i in range(6)]  # ties on purpose
+    plain = [_ks(s, np.concatenate(samples[:i] + samples[i + 1:])) for i, s in enumerate(samples)]
+    assert np.allclose(_ks_leave_one_out(samples), plain, rtol=0, atol=1e-15)
+    assert max(plain) > 0.1  # the shifted samples differ

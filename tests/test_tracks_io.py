@@ -123,3 +123,21 @@ def test_failed_write_leaves_nothing_behind(tmp_path):
         write_tracks(make_table().drop(columns="x"), path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.parquet"]
+
+
+def test_wrap_angle_lands_in_the_half_open_interval_and_keeps_angles_inside():
+    from hexbug_tracking.io.tracks import wrap_angle
+
+    rng = np.random.default_rng(3)
+    inside = rng.uniform(-np.pi, np.pi, 1000)
+    assert np.array_equal(wrap_angle(inside), inside)               # bit for bit
+    edges = np.array([np.pi, -np.pi, 3 * np.pi, -3 * np.pi, 1.5 * np.pi, np.nextafter(np.pi, 4), np.nan])
+    wide = np.concatenate([rng.uniform(-60, 60, 100_000), edges])
+    out = wrap_angle(wide)
+    ok = np.isfinite(out)
+    assert np.isnan(out[-1]) and ok[:-1].all()
+    assert (out[ok] > -np.pi).all() and (out[ok] <= np.pi).all()
+    # the same direction: cos and sin unchanged
+    assert np.allclose(np.cos(out[ok]), np.cos(wide[ok]), atol=1e-12)
+    assert np.allclose(np.sin(out[ok]), np.sin(wide[ok]), atol=1e-12)
+    assert np.allclose(out[-7:-1], [np.pi, np.pi, np.pi, np.pi, -np.pi / 2, np.nextafter(np.pi, 4) - 2 * np.pi])

@@ -349,9 +349,9 @@ def wrap_angle(theta):
     (-1.5707963267948966, 3.141592653589793, 0.5)
     """
     theta = np.asarray(theta, dtype=float)
-    inside = (theta > -np.pi) & (theta <= np.pi)  # left exactly as they are
+    wrapped = theta - (2 * np.pi) * np.round(theta / (2 * np.pi))  # angles inside stay exactly as they are
     with np.errstate(invalid="ignore"):
-        return np.where(inside | np.isnan(theta), theta, np.pi - np.mod(np.pi - theta, 2 * np.pi))
+        return np.where(wrapped <= -np.pi, wrapped + 2 * np.pi, wrapped)
 
 
 def tracks_from_arrays(positions, theta, metadata: Metadata, *, frames=None, time=None,

@@ -31,6 +31,7 @@ import numpy as np
 from hexbug_tracking.analysis import analyze_arrays
 from hexbug_tracking.arrays import TrackArrays
 from hexbug_tracking.errors import ParameterError
+from hexbug_tracking.io.tracks import wrap_angle
 from hexbug_tracking.lattice import SpringNetwork, normal_modes
 
 from ..model.exposure import exposure_average, exposure_sampling, exposure_windows
@@ -216,8 +217,8 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
                 if sig_pos > 0:
                     pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
                 if sig_th > 0:
-                    th = np.angle(np.exp(1j * (th + noise_rng.normal(0.0, sig_th, th.shape))))
-                th = np.where(th <= -np.pi, np.pi, th)
+                    th = th + noise_rng.normal(0.0, sig_th, th.shape)
+                th = wrap_angle(th)
                 yield TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta, quality)
             del traj
 
@@ -261,6 +262,24 @@ def _ks(a, b) -> float:
                                - np.searchsorted(b, grid, side="right") / len(b))))
 
 
+def _ks_leave_one_out(samples) -> np.ndarray:
+    """``_ks(samples[i], concatenation of the others)`` for every i, sorting the pooled sample once.
+
+    The distance is a supremum over the points of both samples, i.e. over the pooled points; there the
+    empirical CDF of the others is ``(n_pool F_pool - n_i F_i) / (n_pool - n_i)``.
+    """
+    pooled = np.sort(np.concatenate(samples))
+    n_pool = len(pooled)
+    f_pool = np.searchsorted(pooled, pooled, side="right")        # counts <= each pooled point
+    out = []
+    for sample in samples:
+        n_i = len(sample)
+        count_i = np.searchsorted(np.sort(sample), pooled, side="right")
+        f_rest = (f_pool - count_i) / (n_pool - n_i)
+        out.append(float(np.max(np.abs(count_i / n_i - f_rest))))
+    return np.array(out)
+
+
 def _goodness_of_fit(data_obs: dict, rep_obs: list, data_mperp, rep_mperp) -> tuple[dict, dict]:
     """Per-observable z-scores and a Monte-Carlo p-value of their sum of squares (leave-one-out)."""
     names = [k for k in OBSERVABLES if k != "hist_M_perp"]
@@ -269,8 +288,7 @@ def _goodness_of_fit(data_obs: dict, rep_obs: list, data_mperp, rep_mperp) -> tu
     # histogram distance: KS of each sample against the pooled replicas (leave-one-out for replicas)
     pooled = np.concatenate(rep_mperp)
     ks_data = _ks(data_mperp, pooled)
-    ks_rep = np.array([_ks(rep_mperp[i], np.concatenate(rep_mperp[:i] + rep_mperp[i + 1:]))
-                       for i in range(len(rep_mperp))]) if len(rep_mperp) > 2 else np.zeros(len(rep_mperp))
+    ks_rep = _ks_leave_one_out(rep_mperp) if len(rep_mperp) > 2 else np.zeros(len(rep_mperp))
     x = np.column_stack([x, ks_rep])
     d = np.append(d, ks_data)
     names = names + ["hist_M_perp"]
