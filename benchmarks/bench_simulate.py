@@ -66,9 +66,9 @@ def _timed(fn):
 
 #: Floating-point operations per node-step of the numba kernels on the ladder (a fused multiply-add
 #: counts 2): M u over 8 nonzero diagonals in groups of 3 (9 slots, 18), velocity and move (8), the
-#: angle increment (6), the noise scale (1), the Taylor turn and renormalisation of n (30); Heun
+#: angle increment (6), the noise scale (1), the Taylor turn and renormalisation of n (38); Heun
 #: evaluates the force, the velocity and the turn twice and averages (10 more).
-FLOPS = {"euler": 18 + 8 + 6 + 1 + 30, "heun": 2 * (18 + 8 + 6 + 30) + 1 + 10}
+FLOPS = {"euler": 18 + 8 + 6 + 1 + 38, "heun": 2 * (18 + 8 + 6 + 38) + 1 + 10}
 #: The issue's targets, CPU ns per node-step (float64): replica batches and single trajectories.
 TARGET_NS = {"replicas": 3.0, "single": 6.0}
 

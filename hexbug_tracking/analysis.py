@@ -217,7 +217,8 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
     a_pol = mode_projections(pol, modes.vectors)
     a_disp = mode_projections(disp, modes.vectors)
     mode_table = modes.table()
-    mode_table["polarity_ms"] = np.mean(a_pol ** 2, axis=0)
+    a_pol_sq = a_pol ** 2
+    mode_table["polarity_ms"] = np.mean(a_pol_sq, axis=0)
     mode_table["displacement_ms"] = np.mean(a_disp ** 2, axis=0)
     mode_table["equipartition"] = 1.0 / (2 * n)
 
@@ -262,7 +263,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
         "min_seen_fraction": min_seen_fraction,
         "n_frames_interpolated": int(n_filled), "max_gap_frames": int(max_gap),
         "n_mode_frames": int(len(a_pol)), "mode_frames_policy": policy,
-        "polarity_projection_sum": float(np.mean(np.sum(a_pol ** 2, axis=1))),
+        "polarity_projection_sum": float(np.mean(np.sum(a_pol_sq, axis=1))),
         "dominant_polarity_mode": int(mode_table["index"].iloc[int(np.argmax(mode_table["polarity_ms"]))]),
         "dominant_polarity_mode_ms": float(mode_table["polarity_ms"].max()),
         "equipartition": 1.0 / (2 * n),

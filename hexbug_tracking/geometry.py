@@ -78,7 +78,8 @@ class LatticeFrame:
 
     def angles(self, theta) -> np.ndarray:
         """Polarity angles (radians) measured from ``e_par`` instead of the x axis, wrapped to [-pi, pi)."""
-        return np.mod(np.asarray(theta, dtype=float) - self.rotation + np.pi, 2 * np.pi) - np.pi
+        turned = np.asarray(theta, dtype=float) - self.rotation
+        return turned - (2 * np.pi) * np.floor((turned + np.pi) / (2 * np.pi))  # = mod(turned + pi, 2 pi) - pi
 
 
 def _ideal_lattice(shape) -> np.ndarray:

@@ -55,10 +55,11 @@ def polarizations(theta, e_par=(1.0, 0.0), e_perp=(0.0, 1.0), *, min_seen_fracti
     """
     comp = polarity_components(theta, np.asarray(e_par, float), np.asarray(e_perp, float)) if components is None \
         else components
-    seen = np.isfinite(comp).all(axis=-1)
-    if seen.all():  # every node seen in every frame (a simulation, a replica): a plain mean
-        m = comp.mean(axis=-2)
+    if np.isfinite(comp).all():  # every node seen in every frame (a simulation, a replica): a plain mean
+        n = comp.shape[-2]
+        m = comp.reshape(*comp.shape[:-2], 2 * n) @ np.tile(np.eye(2), (n, 1)) / n  # one BLAS pass
         return m[..., 0], m[..., 1]
+    seen = np.isfinite(comp).all(axis=-1)
     n_seen = seen.sum(axis=-1)
     total = np.where(seen[..., None], comp, 0.0).sum(axis=-2)
     keep = n_seen >= max(1, min_seen_fraction * seen.shape[-1])

@@ -206,7 +206,35 @@ def test_replica_shortcuts_give_the_same_point_estimate():
     full = fit_direct(table)
     start = math.log(full.physical["kappa"].value) + 0.1
     quick = fit_direct(table, jackknife=False, log_kappa_start=start)
-    assert quick.physical["kappa"].value == pytest.approx(full.physical["kappa"].value, rel=1e-5)
-    assert quick.Pi.value == pytest.approx(full.Pi.value, rel=1e-5)
-    assert quick.D.value == pytest.approx(full.D.value, rel=1e-5)
+    # the search stops within 1e-4 of the optimum in log kappa (refine_log_kappa); Pi and D, what the
+    # replicas are fitted for, move by far less than their errors
+    assert quick.physical["kappa"].value == pytest.approx(full.physical["kappa"].value, rel=1e-4)
+    assert abs(quick.Pi.value - full.Pi.value) < 0.01 * full.Pi.se
+    assert abs(quick.D.value - full.D.value) < 0.01 * full.D.se
     assert quick.Pi.se == 0.0 and full.Pi.se > 0
+
+
+@pytest.mark.parametrize("frames, n_blocks", [(3000, 7), (50, 2)])
+def test_angle_sums_kernel_equals_the_numpy_reference(frames, n_blocks):
+    """The compiled angle-regression sums (one pass, no temporaries) against angle_regressor +
+    angle_block_stats: unseen angles, block boundaries and an increment of exactly -pi included."""
+    from modelfit.fit import _kernels
+
+    rng = np.random.default_rng(frames)
+    k = 48
+    q, p = rng.normal(size=(frames, k)), rng.normal(size=(frames, k))
+    phi = np.linalg.qr(rng.normal(size=(k, k)))[0]
+    lam = np.exp(rng.uniform(-3, 1, k))
+    a = np.exp(-lam * 0.2)
+    theta = rng.uniform(-np.pi, np.pi, (frames, k // 2))
+    theta[rng.random(theta.shape) < 0.05] = np.nan
+    theta[5, 3], theta[6, 3] = np.pi, 0.0
+    seen = np.isfinite(theta)
+    starts = (np.arange(n_blocks) * frames) // n_blocks
+    fast = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numba")
+    ref = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numpy")
+    assert set(fast) == set(ref) == set(_kernels.ANGLE_SUMS)
+    for name in _kernels.ANGLE_SUMS:
+        assert fast[name].shape == (n_blocks,)
+        np.testing.assert_allclose(fast[name], ref[name], rtol=1e-12, atol=1e-12 * np.abs(ref[name]).max())
+    assert fast["n"].sum() == np.sum(seen[:-1] & seen[1:])

@@ -179,10 +179,10 @@ def test_zero_activity_is_pure_rotational_diffusion(ladder, engine):
     """Pi = 0, u0 = 0: u stays 0 and theta_T - theta_0 is the sum of the drawn increments, exactly.
 
     The increments are the normals of the run's noise lanes (modelfit.model._noise, seeded from four
-    words of the run's generator); sigma = 0.03 turns beyond the Taylor range in a tenth of the steps.
+    words of the run's generator); sigma = 0.2 turns beyond the Taylor range in a fifth of the steps.
     """
     theta0 = np.linspace(-3, 3, N)
-    noise, dt, n_steps = 0.05, 0.01, 5000
+    noise, dt, n_steps = 2.0, 0.01, 5000
     traj = simulate_ladder(ladder, pi=0.0, noise=noise, n_steps=n_steps, save_every=n_steps, seed=5, theta0=theta0,
                            engine=engine)
     assert np.all(traj.u == 0)

@@ -12,7 +12,7 @@ import numpy as np
 from scipy import optimize
 
 __all__ = ["OutputError", "grams_numba", "grams_numpy", "fitted_numba", "jackknife_positions", "minimize_log_kappa",
-           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_solve"]
+           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums", "angle_solve"]
 
 
 def hold_weights(lam: np.ndarray, dt: float):
@@ -294,24 +294,28 @@ def minimize_log_kappa(fun, lo, hi, separate, start=None, n_grid=11):
     return x, edge
 
 
-def refine_log_kappa(fun, start: float, lo: float, hi: float, *, step: float = 0.02, xatol: float = 1e-6,
+def refine_log_kappa(fun, start: float, lo: float, hi: float, *, step: float = 0.02, xatol: float = 1e-4,
                      max_evals: int = 20) -> float | None:
     """Minimum of a smooth one-dimensional criterion near ``start`` by successive parabolic interpolation.
 
     For the replicas of step 2, whose optimum lies near the recording's: a handful of evaluations
     instead of the grid and Brent search of :func:`minimize_log_kappa`. Three points ``start`` and
-    ``start +- step``, then the vertex of the parabola through the best three points so far until it
-    moves by less than ``xatol`` (the bounded Brent search's own tolerance).
+    ``start +- step``, then the vertex of the parabola through the best three points so far, until a
+    vertex lies within ``xatol`` of the best point evaluated; that point is returned (the caller has
+    its Gram sums cached). With ``xatol`` = 1e-4 in log kappa the replicas' Pi and D move by under a
+    hundredth of their standard errors (measured on 1e4-frame records), for about two evaluations fewer
+    per replica than Brent's 1e-6 and a last one at the vertex.
 
     Returns
     -------
     float or None
-        The minimum; None when a parabola is not convex, a vertex leaves ``[lo, hi]`` or moves more
-        than 0.5 from ``start``, or ``max_evals`` is reached (the caller then searches the whole range).
+        The best point evaluated, within ``xatol`` of the minimum; None when a parabola is not convex,
+        a vertex leaves ``[lo, hi]`` or moves more than 0.5 from ``start``, or ``max_evals`` is reached
+        (the caller then searches the whole range).
 
     Examples
     --------
-    >>> round(refine_log_kappa(lambda x: (x - 0.3) ** 2 + (x - 0.3) ** 4, 0.2, -5.0, 5.0), 6)
+    >>> round(refine_log_kappa(lambda x: (x - 0.3) ** 2 + (x - 0.3) ** 4, 0.2, -5.0, 5.0), 4)
     0.3
     """
     xs = [float(start) - step, float(start), float(start) + step]
@@ -330,7 +334,7 @@ def refine_log_kappa(fun, start: float, lo: float, hi: float, *, step: float = 0
         if not (lo < v < hi) or abs(v - start) > 0.5:
             return None
         if abs(v - xs[best[0]]) < xatol:
-            return v
+            return xs[best[0]]  # already evaluated (its Grams are cached), within xatol of the vertex
         xs.append(v)
         fs.append(fun(v))
     return None
@@ -340,37 +344,48 @@ def refine_log_kappa(fun, start: float, lo: float, hi: float, *, step: float = 0
 # angle equation
 # ----------------------------------------------------------------------------------------------
 
+def _drift_terms(q, p, phi, a, lam, v0, c):
+    """The matrix products of the angle regression (numpy/BLAS, shared by both engines).
+
+    Returns the displacement increment each node's state at t predicts over one frame ``du``
+    (T-1, N, 2), the elastic force ``kappa M u`` at t ``kmu`` (T-1, N, 2), and the diagonal 2x2 blocks
+    ``(mxx, myy, mxy)`` (N,) of ``Phi diag(m(lam)) Phi^T`` (see :func:`angle_regressor`).
+    """
+    t_len = q.shape[0]
+    n = phi.shape[0] // 2
+    one_a = 1.0 - a
+    # du = [-(1 - a) q + c + v0 (1 - a) / lam p] Phi^T and kmu = [(q - r) lam] Phi^T, r = c / (1 - a),
+    # as products with column-scaled Phi (no (T, K) temporaries)
+    r = c / np.where(one_a > 0, one_a, 1.0)
+    du = (q[:-1] @ (phi * -one_a).T + p[:-1] @ (phi * (v0 * one_a / lam)).T + c @ phi.T).reshape(t_len - 1, n, 2)
+    kmu = (q[:-1] @ (phi * lam).T - (r * lam) @ phi.T).reshape(t_len - 1, n, 2)
+    dt = -np.log(a[0]) / lam[0]
+    h = lam * dt
+    m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
+    bm = (phi * m) @ phi.T
+    return du, kmu, (np.diag(bm)[0::2].copy(), np.diag(bm)[1::2].copy(), bm[2 * np.arange(n), 2 * np.arange(n) + 1].copy())
+
+
 def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
-    """Predicted drift regressor of the angular increments, from the state at t only.
+    """Predicted drift regressor of the angular increments, from the state at t only (numpy reference).
 
     ``x_t,i = n_perp(theta_t,i) . [u_pred(t+1) - u(t)]_i``: the displacement increment the position
     equation predicts over one frame from the state at ``t`` with the polarities held (exact in each
     mode), so ``dtheta ~ x / l_a``. Only time-``t`` quantities enter, so the regressor does not
     respond to the angular noise of the interval (the observed increment would: fast modes follow
     the polarities within the frame). Returns x (T-1, N), the increments y (T-1, N), the validity
-    mask and the two terms of the sampling-interval correction (T-1, N).
+    mask and the two terms of the sampling-interval correction (T-1, N): ``n . (kappa M u)`` and
+    ``n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp``, ``m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2``
+    (see ``_noise_time`` of :mod:`modelfit.fit.direct`).
     """
-    t_len, n = theta.shape
-    one_a = 1.0 - a
+    du, kmu, (mxx, myy, mxy) = _drift_terms(q, p, phi, a, lam, v0, c)
     th = theta[:-1]                                                 # the state at t, t < T - 1
-    dq = -one_a * q[:-1] + c + v0 * (one_a / lam) * p[:-1]         # (T-1, K)
-    du = (dq @ phi.T).reshape(t_len - 1, n, 2)
     sn, cs = np.sin(th), np.cos(th)
     x = cs * du[..., 1] - sn * du[..., 0]
     d = theta[1:] - th
     y = d - (2 * np.pi) * np.round(d / (2 * np.pi))                # wrapped to [-pi, pi]
     ok = complete[:-1, None] & np.isfinite(y)
-    # terms of the sampling-interval correction of the noise (see _noise_time): n . (kappa M u) and
-    # n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp, m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2
-    r = c / np.where(one_a > 0, one_a, 1.0)
-    kmu = (((q[:-1] - r) * lam) @ phi.T).reshape(t_len - 1, n, 2)
     nmu = cs * kmu[..., 0] + sn * kmu[..., 1]
-    dt = -np.log(a[0]) / lam[0]
-    h = lam * dt
-    m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
-    bm = (phi * m) @ phi.T
-    mxx, myy = np.diag(bm)[0::2], np.diag(bm)[1::2]
-    mxy = bm[2 * np.arange(n), 2 * np.arange(n) + 1]
     mm = sn * sn * mxx + cs * cs * myy - 2 * sn * cs * mxy
     z = lambda arr: np.where(ok, arr, 0.0)
     return z(x), z(y), ok, z(nmu), z(mm)
@@ -392,6 +407,101 @@ def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm):
                       ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
         out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
     return out
+
+
+#: The block sums of the angle regression, in the row order of :func:`angle_sums_numba`.
+ANGLE_SUMS = ("n", "xx", "xy", "yy", "nmu", "mm", "zy", "zx", "n1", "xx1", "xy1", "yy1")
+
+
+@numba.njit(cache=True, error_model="numpy")
+def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts):
+    """Compiled :func:`angle_regressor` + :func:`angle_block_stats` for complete states: the same sums
+    (rows :data:`ANGLE_SUMS`, (12, n_blocks)) in one pass over (t, node), no (T, N) temporaries.
+
+    ``theta`` (T, N) with 0 where not seen, ``theta_ok`` (T, N) whether seen; an increment counts when
+    both of its ends are seen. Block ``b`` holds the increments ``t`` from ``starts[b]`` to the next
+    start (the last block ends at T - 1); the instrument pairs ``(t - 1, t)`` go to the block of ``t``,
+    the lag-1 pairs to the block of ``t - 1`` (as ``angle_block_stats``).
+    """
+    t_len, n = theta.shape
+    n_blocks = starts.size
+    out = np.zeros((12, n_blocks))
+    two_pi = 2.0 * np.pi
+    x_prev = np.zeros(n)
+    y_prev = np.zeros(n)
+    ok_prev = np.zeros(n, dtype=np.bool_)
+    for b in range(n_blocks):
+        t_end = starts[b + 1] if b + 1 < n_blocks else t_len - 1
+        s_n = s_xx = s_xy = s_yy = s_nmu = s_mm = s_zy = s_zx = 0.0
+        l_n = l_xx = l_xy = l_yy = 0.0       # lag-1 pairs whose first increment is in this block
+        for t in range(starts[b], min(t_end, t_len - 1)):
+            first = t == starts[b]
+            for i in range(n):
+                ok = theta_ok[t, i] and theta_ok[t + 1, i]
+                x = 0.0
+                y = 0.0
+                if ok:
+                    th = theta[t, i]
+                    sn = np.sin(th)
+                    cs = np.cos(th)
+                    x = cs * du[t, i, 1] - sn * du[t, i, 0]
+                    d = theta[t + 1, i] - th
+                    y = d - two_pi * np.rint(d / two_pi)
+                    s_n += 1.0
+                    s_xx += x * x
+                    s_xy += x * y
+                    s_yy += y * y
+                    s_nmu += cs * kmu[t, i, 0] + sn * kmu[t, i, 1]
+                    s_mm += sn * sn * mxx[i] + cs * cs * myy[i] - 2.0 * sn * cs * mxy[i]
+                    if t > 0 and ok_prev[i]:   # the pair (t - 1, t)
+                        xp = x_prev[i]
+                        yp = y_prev[i]
+                        s_zy += xp * y
+                        s_zx += xp * x
+                        if first:              # t - 1 lies in the previous block
+                            out[8, b - 1] += 1.0
+                            out[9, b - 1] += xp * x
+                            out[10, b - 1] += xp * y + yp * x
+                            out[11, b - 1] += yp * y
+                        else:
+                            l_n += 1.0
+                            l_xx += xp * x
+                            l_xy += xp * y + yp * x
+                            l_yy += yp * y
+                x_prev[i] = x
+                y_prev[i] = y
+                ok_prev[i] = ok
+        out[0, b] += s_n
+        out[1, b] += s_xx
+        out[2, b] += s_xy
+        out[3, b] += s_yy
+        out[4, b] += s_nmu
+        out[5, b] += s_mm
+        out[6, b] += s_zy
+        out[7, b] += s_zx
+        out[8, b] += l_n
+        out[9, b] += l_xx
+        out[10, b] += l_xy
+        out[11, b] += l_yy
+    return out
+
+
+def angle_sums(q, p, theta, theta_ok, phi, a, lam, v0, starts, engine: str = "numba"):
+    """Block sums of the angle regression (dict of (n_blocks,) arrays, keys :data:`ANGLE_SUMS`) for
+    complete model states ``q``, ``p`` (T, K), time blocks beginning at the frames ``starts``: the
+    numba kernel, or the numpy reference (:func:`angle_regressor` and :func:`angle_block_stats`)."""
+    th0 = np.where(theta_ok, theta, 0.0)
+    c = np.zeros_like(lam)
+    starts = np.asarray(starts, np.int64)
+    if engine == "numba":
+        du, kmu, (mxx, myy, mxy) = _drift_terms(q, p, phi, a, lam, v0, c)
+        return dict(zip(ANGLE_SUMS, angle_sums_numba(du, kmu, th0, theta_ok, mxx, myy, mxy, starts)))
+    x, y, ok, nmu, mm = angle_regressor(q, p, th0, np.ones(len(q), bool), phi, a, lam, v0, c)
+    ok &= theta_ok[:-1] & theta_ok[1:]
+    for arr in (x, y, nmu, mm):  # fresh arrays: zeroed in place where an increment is missing
+        arr[~ok] = 0.0
+    blocks = np.searchsorted(starts, np.arange(len(q)), side="right") - 1
+    return angle_block_stats(x, y, ok, blocks, len(starts), nmu, mm)
 
 
 def angle_solve(s, noise_on):

@@ -57,13 +57,12 @@ from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError, TracksFileError
 from hexbug_tracking.geometry import LatticeFrame
 from hexbug_tracking.io.files import to_json
-from hexbug_tracking.lattice import SpringNetwork, normal_modes
+from hexbug_tracking.lattice import NormalModes, SpringNetwork, normal_modes
 
 from ._kernels import (
     OutputError,
-    angle_block_stats,
-    angle_regressor,
     angle_solve,
+    angle_sums,
     jackknife_positions,
     minimize_log_kappa,
     refine_log_kappa,
@@ -140,7 +139,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                     noise_correction: str = "auto", exact: bool = False, exposure: float | None = None,
                     sigma_theta: float | None = None, sigma_xy: float | None = None, n_blocks: int = 20,
                     units: str = "px", max_gap: int = MAX_GAP, engine: str = "auto", jackknife: bool = True,
-                    log_kappa_start: float | None = None) -> DirectFit:
+                    log_kappa_start: float | None = None, modes: NormalModes | None = None) -> DirectFit:
     """Direct estimate of ``v0, kappa, l_a, D_r`` (hence ``Pi``, ``D``) from lattice-frame arrays.
 
     Parameters
@@ -188,7 +187,9 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     log_kappa_start : float, optional
         Natural log of a stiffness rate near the optimum (the recording's, for its replicas): the
         search is a few Newton steps from there (:func:`~modelfit.fit._kernels.refine_log_kappa`)
-        instead of a scan of the whole range; the same optimum to ``1e-6`` in ``log kappa``.
+        instead of a scan of the whole range; the same optimum to ``1e-4`` in ``log kappa``.
+    modes : NormalModes, optional
+        ``normal_modes(network)`` when the caller has them (the replicas of step 2).
 
     Returns
     -------
@@ -208,7 +209,9 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                              f"{network.n_nodes} nodes")
     un = _unit_names(units)
     diag: dict = {"frames": int(t_len), "nodes": int(n), "dt": float(dt), "warnings": []}
-    modes = normal_modes(network)
+    modes = normal_modes(network) if modes is None else modes
+    if modes.vectors.shape != (2 * n, 2 * n):
+        raise ParameterError(f"the modes are for {modes.vectors.shape[0] // 2} nodes, the network has {n}")
     if modes.is_floppy:
         raise ParameterError("the ladder has zero (floppy) modes (prestretch 1?): the stiffness cannot be fitted")
     omega2 = modes.omega2
@@ -281,14 +284,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     q_model, r_fit = oe.fitted(lk, v0)
     lam = oe.kappas(lk) * omega2
     a = np.exp(-lam * dt)
-    theta_ok = np.isfinite(theta)
-    th0 = np.where(theta_ok, theta, 0.0)
-    valid_state = np.ones(t_len, bool)
-    ax, ay, aok, anmu, amm = angle_regressor(q_model, p, th0, valid_state, phi, a, lam, v0, np.zeros_like(lam))
-    aok &= theta_ok[:-1] & theta_ok[1:]
-    for arr in (ax, ay, anmu, amm):  # fresh arrays: zeroed in place where an increment is missing
-        arr[~aok] = 0.0
-    ang = angle_block_stats(ax, ay, aok, blocks, n_blocks, anmu, amm)
+    ang = angle_sums(q_model, p, theta, np.isfinite(theta), phi, a, lam, v0, starts, engine=engine)
     angsum = {k: v.sum() for k, v in ang.items()}
     diag["angle_increments"] = int(angsum["n"])
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))

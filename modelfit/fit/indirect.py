@@ -216,9 +216,8 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
                 pos = ref[None] + u * l_a           # model l_a -> recording units
                 if sig_pos > 0:
                     pos = pos + noise_rng.normal(0.0, sig_pos, pos.shape)
-                if sig_th > 0:
-                    th = th + noise_rng.normal(0.0, sig_th, th.shape)
-                th = wrap_angle(th)
+                if sig_th > 0 or half:  # (the simulator's own angles are in (-pi, pi] already)
+                    th = wrap_angle(th + noise_rng.normal(0.0, sig_th, th.shape) if sig_th > 0 else th)
                 yield TrackArrays(frames, frames * arrays.dt, pos, th, np.ones(t_len, bool), meta, quality)
             del traj
 
@@ -243,7 +242,7 @@ def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: 
     code applied to the data)."""
     pis, ds, raw, obs, mperp, mode_ms = [], [], [], [], [], []
     for arrays in replicas:
-        fit = fit_direct(arrays, network=network, **fit_options)
+        fit = fit_direct(arrays, network=network, modes=modes, **fit_options)
         pis.append(fit.Pi.value if fit.Pi else np.nan)
         ds.append(fit.D.value if fit.D else np.nan)
         raw.append(fit.diagnostics.get("raw", {}).get("Pi", np.nan))

@@ -6,7 +6,7 @@ Two engines advance the same scheme with the same random numbers:
   kept as the unit vector ``n = (cos theta, sin theta)`` and turned by the angle increment ``d`` of
   each step (renormalised by one Newton step, so ``|n| = 1`` to rounding; ``theta`` is only formed,
   by ``atan2``, when a state is saved). The rotation uses the Taylor polynomials of ``sin d`` and
-  ``cos d - 1`` (degree 7 and 8, truncation error < 6e-18) when every ``|d| <= TAYLOR_MAX`` in the
+  ``cos d - 1`` (degree 11 and 12, truncation error < 3e-18) when every ``|d| <= TAYLOR_MAX`` in the
   step, else ``sin``/``cos``, so large noise stays exact.
   Harmonic forces (both schemes) go through :func:`_run_dia`: ``M`` in diagonal storage on split
   x and y rows (a W x L ladder has 8 nonzero diagonals: offsets 0, +-1, +-L in node index for
@@ -211,8 +211,11 @@ def _run_kernel(u, c, s, n_steps, save_every, out_u, out_theta, out_start, dt, p
 
 
 #: Largest |angle increment| turned by the Taylor polynomials of :func:`_rotate_small`; the
-#: truncation errors there (|d|^9 / 9! for sin, |d|^10 / 10! for cos) are below 6e-18.
-TAYLOR_MAX = 0.05
+#: truncation errors there (|d|^13 / 13! for sin, |d|^14 / 14! for cos) are below 3e-18, under the
+#: rounding of the polynomials themselves (6e-17). Wide enough that the exact, scalar turn is almost
+#: never needed: at D = 0.1 and dt = 0.01 (sigma 0.045) one increment in four exceeded the earlier
+#: 0.05 and the replica batches ran 2.5x slower; 0.25 is 5.6 sigma there.
+TAYLOR_MAX = 0.25
 #: Diagonal (DIA) storage is used when it holds at most this many entries per stored nonzero.
 _DIA_FILL_MAX = 3.0
 
@@ -221,8 +224,10 @@ _DIA_FILL_MAX = 3.0
 def _rotate_small(c, s, d):
     """Turn (c, s) by d, |d| <= TAYLOR_MAX: sin and cos - 1 by their Taylor polynomials, renormalised."""
     d2 = d * d
-    sn = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0))))
-    cm = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0))))  # cos d - 1
+    sn = d * (1.0 + d2 * (-1.0 / 6.0 + d2 * (1.0 / 120.0 + d2 * (-1.0 / 5040.0 + d2 * (1.0 / 362880.0
+                                                                               + d2 * (-1.0 / 39916800.0))))))
+    cm = d2 * (-0.5 + d2 * (1.0 / 24.0 + d2 * (-1.0 / 720.0 + d2 * (1.0 / 40320.0 + d2 * (-1.0 / 3628800.0
+                                                                                   + d2 * (1.0 / 479001600.0))))))  # cos d - 1
     c2 = c + (c * cm - s * sn)
     s2 = s + (s * cm + c * sn)
     f = 1.5 - 0.5 * (c2 * c2 + s2 * s2)
