@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import LatticeError
+from .trig import sin_cos
 
 __all__ = ["LatticeFrame", "lattice_frame", "displacements", "polarity_components", "MAX_LATTICE_RESIDUAL"]
 
@@ -206,7 +207,7 @@ def polarity_components(theta, e_par, e_perp) -> np.ndarray:
         ``n_i . e_par`` and ``n_i . e_perp``; NaN where not seen.
     """
     theta = np.asarray(theta, dtype=float)
-    cos, sin = np.cos(theta), np.sin(theta)
+    sin, cos = sin_cos(theta)
     out = np.empty(theta.shape + (2,))
     out[..., 0] = cos * e_par[0] + sin * e_par[1]
     out[..., 1] = cos * e_perp[0] + sin * e_perp[1]

@@ -343,3 +343,43 @@ def test_frequency_unit_follows_the_table(attrs, unit):
     table.attrs.update(attrs)
     s = analyze_tracks(table).summary
     assert s["time_unit"] == unit and s["frequency_unit"] == f"cycles per {unit}"
+
+
+def test_sin_cos_kernel_within_an_ulp_of_numpy():
+    from hexbug_tracking.trig import REDUCTION_MAX, sin_cos
+
+    rng = np.random.default_rng(11)
+    theta = np.concatenate([rng.uniform(-2 * np.pi, 2 * np.pi, 200_000),
+                            [0.0, np.pi, -np.pi, np.pi / 2, -np.pi / 4, 3 * np.pi / 4, 1e-300]])
+    s, c = sin_cos(theta.reshape(3, -1))   # any shape
+    s, c = s.ravel(), c.ravel()
+    for mine, ref in ((s, np.sin(theta)), (c, np.cos(theta))):
+        assert np.all(np.abs(mine - ref) <= np.spacing(np.abs(ref)))          # <= 1 ulp
+    wide = rng.uniform(-REDUCTION_MAX, REDUCTION_MAX, 100_000)
+    s, c = sin_cos(wide)
+    assert np.max(np.abs(s - np.sin(wide))) < 2e-16 and np.max(np.abs(c - np.cos(wide))) < 2e-16
+    s, c = sin_cos(np.array([np.nan, 2 * REDUCTION_MAX, 0.5]))   # NaN stays NaN; beyond the range: numpy
+    assert np.isnan(s[0]) and np.isnan(c[0]) and s[1] == np.sin(2 * REDUCTION_MAX) and c[2] == np.cos(0.5)
+
+
+def test_atan2_kernel_within_two_ulp_of_numpy():
+    import numba
+
+    from hexbug_tracking.trig import atan2_scalar
+
+    @numba.njit
+    def angles(y, x):
+        out = np.empty(y.size)
+        for i in range(y.size):
+            out[i] = atan2_scalar(y[i], x[i])
+        return out
+
+    rng = np.random.default_rng(12)
+    theta = rng.uniform(-np.pi, np.pi, 200_000)
+    y = np.concatenate([np.sin(theta), rng.normal(size=50_000), [0.0, 1.0, -1.0, 0.0, -0.0, 1e-300, -1e-300]])
+    x = np.concatenate([np.cos(theta), rng.normal(size=50_000), [1.0, 0.0, 0.0, -1.0, -1.0, -1.0, -1.0]])
+    ref = np.arctan2(y, x)
+    ref[-3] = np.pi  # y = -0.0, x < 0: +pi (np.arctan2 says -pi; the simulator keeps (-pi, pi] anyway)
+    got = angles(y, x)
+    assert np.all(np.abs(got - ref) <= 2 * np.spacing(np.maximum(np.abs(ref), 1e-300)))
+    assert got[-4] == got[-3] == got[-2] == np.pi and got[-1] == -np.pi

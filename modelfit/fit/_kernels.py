@@ -11,6 +11,8 @@ import numba
 import numpy as np
 from scipy import optimize
 
+from hexbug_tracking.trig import sin_cos_scalar
+
 __all__ = ["OutputError", "grams_numba", "grams_numpy", "fitted_numba", "jackknife_positions", "minimize_log_kappa",
            "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums", "angle_solve"]
 
@@ -442,8 +444,7 @@ def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts):
                 y = 0.0
                 if ok:
                     th = theta[t, i]
-                    sn = np.sin(th)
-                    cs = np.cos(th)
+                    sn, cs = sin_cos_scalar(th)
                     x = cs * du[t, i, 1] - sn * du[t, i, 0]
                     d = theta[t + 1, i] - th
                     y = d - two_pi * np.rint(d / two_pi)

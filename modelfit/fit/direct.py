@@ -58,6 +58,7 @@ from hexbug_tracking.errors import ParameterError, TracksFileError
 from hexbug_tracking.geometry import LatticeFrame
 from hexbug_tracking.io.files import to_json
 from hexbug_tracking.lattice import NormalModes, SpringNetwork, normal_modes
+from hexbug_tracking.trig import sin_cos
 
 from ._kernels import (
     OutputError,
@@ -226,7 +227,9 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                                 "from their neighbours for the position equation")
     # complete frames
     u_full = pos_c.reshape(t_len, 2 * n).copy()
-    p_full = np.stack([np.cos(th_c), np.sin(th_c)], axis=-1).reshape(t_len, 2 * n)
+    sin_c, cos_c = sin_cos(th_c)
+    p_full = np.stack([cos_c, sin_c], axis=-1).reshape(t_len, 2 * n)
+    del sin_c, cos_c
     if "_rebuild" in info:
         lost, lost_dof, keep_dof, gain = info["_rebuild"]
         ref_flat = None if reference is None else np.asarray(reference, float).ravel()

@@ -36,6 +36,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from hexbug_tracking.trig import atan2_scalar
+
 from ._noise import ZIG_F, ZIG_K, ZIG_W, fill_normals, normals_numpy
 
 __all__ = ["run_numba", "run_numpy", "FORCE_HARMONIC", "FORCE_NONLINEAR"]
@@ -152,7 +154,7 @@ def _save(u, c, s, out_u, out_theta, frame):
     for i in range(c.size):
         out_u[frame, i, 0] = u[2 * i]
         out_u[frame, i, 1] = u[2 * i + 1]
-        th = np.arctan2(s[i], c[i])
+        th = atan2_scalar(s[i], c[i])
         if th <= -np.pi:
             th = np.pi
         out_theta[frame, i] = th
@@ -246,7 +248,7 @@ def _save_lanes(up, c, s, out_u, out_theta, frame, xo, yo, n, runs):
             j = i * runs + r
             out_u[r, frame, i, 0] = up[xo + j]
             out_u[r, frame, i, 1] = up[yo + j]
-            th = np.arctan2(s[j], c[j])
+            th = atan2_scalar(s[j], c[j])
             if th <= -np.pi:
                 th = np.pi
             out_theta[r, frame, i] = th
