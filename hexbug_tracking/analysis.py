@@ -48,10 +48,10 @@ from .observables import (
     mode_projections,
     polarizations,
 )
-from .regime import classify_regime
+from .regime import Regime, classify_regime
 from .spectrum import PeakResult
 
-__all__ = ["Analysis", "analyze_tracks", "analyze_arrays", "write_analysis", "format_analysis", "OUTPUT_FILES",
+__all__ = ["Analysis", "PolarityStatistics", "analyze_tracks", "analyze_arrays", "polarity_statistics", "write_analysis", "format_analysis", "OUTPUT_FILES",
            "TIME_UNIT_NAMES"]
 
 #: Files written by :func:`write_analysis`, in order.
@@ -171,32 +171,78 @@ def _skip_start(arrays: TrackArrays, skip: float) -> tuple[TrackArrays, int]:
                                present=arrays.present[keep]), int((~keep).sum())
 
 
-def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, nperseg: int | None = None,
-                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION,
-                   skip: float = 0.0) -> Analysis:
-    """:func:`analyze_tracks` of a tracks table already on its frame grid (same parameters)."""
-    arrays, n_skipped = _skip_start(arrays, skip)
+@dataclass(eq=False)
+class PolarityStatistics:
+    """The polarity part of an analysis (:func:`polarity_statistics`): what step 2 of the fit compares.
+
+    Attributes
+    ----------
+    frame : LatticeFrame
+    modes : NormalModes
+    kept : (T,) bool array
+        Frames with enough nodes seen for the polarizations.
+    M_par, M_perp : (T,) float arrays
+        On the full frame grid, NaN where not kept.
+    seen : (T, N) bool array
+    polarity_ms : (2N,) float array
+        ``<a_k^2>`` of the polarity on each mode, over ``mode_frames``.
+    mode_frames : (T,) bool array
+        Frames of the mode projections; ``mode_scale`` (T,) rescales zero-filled frames (``policy``).
+    segment : (start, stop)
+        The longest gap-free stretch of the gap-filled ``M_perp`` (spectrum, regime).
+    regime : Regime
+        Of that stretch; its ``psd`` and ``peak`` are the spectrum's.
+    """
+
+    frame: LatticeFrame
+    modes: NormalModes
+    kept: np.ndarray
+    M_par: np.ndarray
+    M_perp: np.ndarray
+    seen: np.ndarray
+    a_pol: np.ndarray
+    polarity_ms: np.ndarray
+    mode_frames: np.ndarray
+    mode_scale: np.ndarray
+    policy: str
+    segment: tuple
+    n_filled: int
+    regime: Regime
+
+
+def polarity_statistics(arrays: TrackArrays, *, modes: NormalModes | None = None, nperseg: int | None = None,
+                        max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION,
+                        increments: bool = True) -> PolarityStatistics:
+    """Polarizations, polarity mode projections, spectrum and regime of a tracks table on its frame grid.
+
+    The part of :func:`analyze_arrays` that does not need the displacements (same parameters);
+    ``increments=False`` leaves the rms angular increment out of the regime's summary. Step 2 of the
+    fit compares these numbers between a recording and its replicas.
+
+    Examples
+    --------
+    >>> from hexbug_tracking import read_tracks, sample_data_dir, tracks_to_arrays
+    >>> stats = polarity_statistics(tracks_to_arrays(read_tracks(sample_data_dir() / "sample_tracks.parquet")))
+    >>> stats.regime.regime, int(stats.kept.sum()), len(stats.polarity_ms)
+    ('oscillating', 998, 48)
+    """
     meta = arrays.metadata
-    width_, length_ = meta.structure.width, meta.structure.length
-    n = width_ * length_
+    n = meta.structure.width * meta.structure.length
     if min_seen_fraction < 0 or min_seen_fraction > 1:
         raise ParameterError(f"min_seen_fraction must lie in [0, 1], got {min_seen_fraction}")
     if max_gap < 0:
         raise ParameterError(f"max_gap must be >= 0 frames, got {max_gap}")
-    frames, time, positions, theta = arrays.frames, arrays.time, arrays.positions, arrays.theta
-    reference = meta.reference_positions
+    theta = arrays.theta
     frame = arrays.lattice_frame()
     if modes is None:
         modes = normal_modes(meta.structure.network())
     if modes.vectors.shape[0] != 2 * n:
         raise LatticeError(f"the modes are for {modes.vectors.shape[0] // 2} nodes, the ladder has {n}")
 
-    u = displacements(positions, frame)
     comp = polarity_components(theta, frame.e_par, frame.e_perp)
     m_par, m_perp = polarizations(theta, frame.e_par, frame.e_perp, min_seen_fraction=min_seen_fraction,
                                   components=comp)
     seen = np.isfinite(theta)
-    n_seen = seen.sum(axis=1)
     kept = np.isfinite(m_perp)
     if kept.sum() < 2:
         raise LatticeError(f"fewer than two frames have at least {min_seen_fraction:.0%} of the nodes seen: "
@@ -206,31 +252,62 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
     complete = seen.all(axis=1)
     if complete.any():
         policy = "complete frames only"
+        use, scale = complete, np.ones(len(theta))
         pol = comp[complete]
-        disp = u[complete]
     else:
         policy = "no complete frame: missing nodes zero-filled, field rescaled by sqrt(N / n_seen)"
+        n_seen = seen.sum(axis=1)
         use = n_seen > 0
-        scale = np.sqrt(n / n_seen[use])[:, None, None]
-        pol = np.nan_to_num(comp[use]) * scale
-        disp = np.nan_to_num(u[use]) * scale
+        scale = np.sqrt(n / np.maximum(n_seen, 1))
+        pol = np.nan_to_num(comp[use]) * scale[use][:, None, None]
     a_pol = mode_projections(pol, modes.vectors)
+
+    # gap-free series for the spectrum and the regime
+    perp_f, n_filled = fill_short_gaps(m_perp, max_gap=max_gap)
+    start, stop = longest_finite_run(perp_f)
+    inc = wrap_angle(np.diff(theta[start:stop], axis=0)) if increments else None
+    regime = classify_regime(perp_f[start:stop], fs=meta.fps, n_nodes=n, nperseg=nperseg, angular_increments=inc)
+    return PolarityStatistics(frame=frame, modes=modes, kept=kept, M_par=m_par, M_perp=m_perp, seen=seen,
+                              a_pol=a_pol, polarity_ms=np.mean(a_pol ** 2, axis=0), mode_frames=use,
+                              mode_scale=scale, policy=policy, segment=(start, stop), n_filled=int(n_filled),
+                              regime=regime)
+
+
+def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, nperseg: int | None = None,
+                   max_gap: int = MAX_GAP_FRAMES, min_seen_fraction: float = MIN_SEEN_FRACTION,
+                   skip: float = 0.0) -> Analysis:
+    """:func:`analyze_tracks` of a tracks table already on its frame grid (same parameters)."""
+    arrays, n_skipped = _skip_start(arrays, skip)
+    stats = polarity_statistics(arrays, modes=modes, nperseg=nperseg, max_gap=max_gap,
+                                min_seen_fraction=min_seen_fraction)
+    meta = arrays.metadata
+    width_, length_ = meta.structure.width, meta.structure.length
+    n = width_ * length_
+    frames, time = arrays.frames, arrays.time
+    frame, modes, kept, seen, a_pol = stats.frame, stats.modes, stats.kept, stats.seen, stats.a_pol
+    m_par, m_perp = stats.M_par, stats.M_perp
+    reference = meta.reference_positions
+    n_seen = seen.sum(axis=1)
+
+    u = displacements(arrays.positions, frame)
+    disp = u[stats.mode_frames]
+    if stats.policy != "complete frames only":
+        disp = np.nan_to_num(disp) * stats.mode_scale[stats.mode_frames][:, None, None]
     a_disp = mode_projections(disp, modes.vectors)
     mode_table = modes.table()
-    a_pol_sq = a_pol ** 2
-    mode_table["polarity_ms"] = np.mean(a_pol_sq, axis=0)
+    mode_table["polarity_ms"] = stats.polarity_ms
     mode_table["displacement_ms"] = np.mean(a_disp ** 2, axis=0)
     mode_table["equipartition"] = 1.0 / (2 * n)
 
-    # gap-free series for the spectrum and the summary
-    perp_f, n_filled = fill_short_gaps(m_perp, max_gap=max_gap)
+    start, stop = stats.segment
+    perp_f, _ = fill_short_gaps(m_perp, max_gap=max_gap)
     par_f, _ = fill_short_gaps(m_par, max_gap=max_gap)
-    start, stop = longest_finite_run(perp_f)
     seg_perp, seg_par = perp_f[start:stop], par_f[start:stop]
-    fs = meta.fps
-    increments = wrap_angle(np.diff(theta[start:stop], axis=0))
-    regime = classify_regime(seg_perp, fs=fs, n_nodes=n, nperseg=nperseg, angular_increments=increments)
+    n_filled = stats.n_filled
+    regime = stats.regime
     psd_result, peak = regime.psd, regime.peak
+    policy = stats.policy
+    fs = meta.fps
 
     time_unit = TIME_UNIT_NAMES[meta.time_unit]
     n_frames_total = len(frames)
@@ -263,7 +340,7 @@ def analyze_arrays(arrays: TrackArrays, *, modes: NormalModes | None = None, npe
         "min_seen_fraction": min_seen_fraction,
         "n_frames_interpolated": int(n_filled), "max_gap_frames": int(max_gap),
         "n_mode_frames": int(len(a_pol)), "mode_frames_policy": policy,
-        "polarity_projection_sum": float(np.mean(np.sum(a_pol_sq, axis=1))),
+        "polarity_projection_sum": float(np.mean(np.sum(a_pol ** 2, axis=1))),
         "dominant_polarity_mode": int(mode_table["index"].iloc[int(np.argmax(mode_table["polarity_ms"]))]),
         "dominant_polarity_mode_ms": float(mode_table["polarity_ms"].max()),
         "equipartition": 1.0 / (2 * n),

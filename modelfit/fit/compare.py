@@ -45,14 +45,15 @@ def plot_spectrum_comparison(result, *, ax=None):
     """Data M_perp spectrum over the model's median and 5-95 % band over replicas. Returns the Axes."""
     ax = _axes(ax)
     ind = result.indirect
-    an = ind.replicas["data_analysis"]
-    dt = float(np.median(np.diff(an.time))) if len(an.time) > 1 else 1.0
-    nper = int(an.summary.get("psd_nperseg") or max(16, len(an.M_perp) // 4))
-    fd = welch_psd(np.asarray(an.M_perp), fs=1.0 / dt, nperseg=min(nper, len(an.M_perp)))
+    stats = ind.replicas["data_statistics"]
+    m_perp = stats.M_perp[stats.kept]
+    nper = int(stats.regime.psd.nperseg)
+    fs = stats.regime.psd.resolution * nper
+    fd = welch_psd(m_perp, fs=fs, nperseg=min(nper, len(m_perp)))
     reps = []
     for m in ind.replicas["M_perp"]:
         if len(m) >= nper:
-            reps.append(welch_psd(np.asarray(m), fs=1.0 / dt, nperseg=nper).psd)
+            reps.append(welch_psd(np.asarray(m), fs=fs, nperseg=nper).psd)
     f = fd.frequency[1:]
     if reps:
         r = np.array(reps)[:, 1:]
@@ -76,10 +77,10 @@ def plot_mode_comparison(result, *, ax=None):
     """Mean squared polarity projections per mode: data markers over the model's 5-95 % range."""
     ax = _axes(ax)
     ind = result.indirect
-    an = ind.replicas["data_analysis"]
-    table = an.mode_table.sort_values("index")
+    stats = ind.replicas["data_statistics"]
+    table = stats.modes.table()
     k = table["index"].to_numpy()
-    data = table["polarity_ms"].to_numpy()
+    data = stats.polarity_ms
     kinds = table["kind"].to_numpy()
     reps = np.array(ind.replicas["mode_ms"])
     lo, med, hi = np.percentile(reps, [5, 50, 95], axis=0)
@@ -100,7 +101,8 @@ def plot_histogram_comparison(result, *, ax=None):
     """Histogram of M_perp: data against the replicas pooled."""
     ax = _axes(ax)
     ind = result.indirect
-    data = np.asarray(ind.replicas["data_analysis"].M_perp)
+    stats = ind.replicas["data_statistics"]
+    data = stats.M_perp[stats.kept]
     pooled = np.concatenate(ind.replicas["M_perp"])
     bins = np.linspace(-1, 1, 51)
     ax.hist(pooled, bins=bins, density=True, color=MODEL_COLOR, alpha=0.35, label="model (replicas pooled)")
@@ -158,8 +160,8 @@ def plot_curve_comparison(result, *, curve=None, ax=None):
         curve = model_curve(result)
     pis, rms = curve
     ax.plot(pis, rms, "o-", color=MODEL_COLOR, label=f"model, D = {d:.3g}")
-    an = result.indirect.replicas["data_analysis"]
-    y = math.sqrt(float(np.mean(np.asarray(an.M_perp) ** 2)))
+    stats = result.indirect.replicas["data_statistics"]
+    y = math.sqrt(float(np.mean(stats.M_perp[stats.kept] ** 2)))
     lo, hi = result.Pi.interval
     x = result.Pi.value
     ax.errorbar([x], [y], xerr=[[x - lo], [(hi if math.isfinite(hi) else x) - x]], fmt="s", color=M_PERP_COLOR,
@@ -194,7 +196,7 @@ def compare_figures(result, outdir, *, curve_points: int = 7, seed: int = 1, dpi
     if curve_points < 2:
         raise ParameterError(f"the model curve needs at least 2 Pi values (--curve-points), got {curve_points}")
     ind = result.indirect
-    if not ind.n_simulations or "data_analysis" not in ind.replicas:
+    if not ind.n_simulations or "data_statistics" not in ind.replicas:
         return {"skipped": "no replicas (fit without simulation budget, or Pi / D not identifiable)"}
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,7 @@
 The fitted model is simulated with the recording's sampling interval, length, node count and
 measured localization noise (positions and angles), in the recording's own units, and every
 replica goes through exactly the same code as the data: :func:`modelfit.fit.direct.fit_direct`
-for the parameters and :func:`hexbug_tracking.analysis.analyze_arrays` for the observables.
+for the parameters and :func:`hexbug_tracking.analysis.polarity_statistics` for the observables.
 
 * **Refinement (indirect inference with the direct estimator as auxiliary statistic).** With
   ``b(theta) = E[log theta_hat*] - log theta`` measured on replicas simulated at the direct
@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hexbug_tracking.analysis import analyze_arrays
+from hexbug_tracking.analysis import PolarityStatistics, polarity_statistics
 from hexbug_tracking.arrays import TrackArrays
 from hexbug_tracking.errors import ParameterError
 from hexbug_tracking.io.tracks import wrap_angle
@@ -111,13 +111,13 @@ class IndirectFit:
     belt: dict = field(default_factory=dict)
 
 
-def _observable_vector(analysis) -> dict:
-    """The compared numbers of one Analysis (no NaN: a missing peak is frequency 0, width 0)."""
-    s = analysis.summary
-    table = analysis.mode_table.sort_values("index")
-    ms = table["polarity_ms"].to_numpy()
-    return {"ms_M_perp": float(np.mean(analysis.M_perp ** 2)), "ms_M_par": float(np.mean(analysis.M_par ** 2)),
-            "peak_frequency": float(s["peak_frequency"] or 0.0), "peak_width": float(s["peak_width"] or 0.0),
+def _observable_vector(stats: PolarityStatistics) -> dict:
+    """The compared numbers of a recording or replica (no NaN: a missing peak is frequency 0, width 0)."""
+    peak = stats.regime.peak
+    ms = stats.polarity_ms
+    m_perp, m_par = stats.M_perp[stats.kept], stats.M_par[stats.kept]
+    return {"ms_M_perp": float(np.mean(m_perp ** 2)), "ms_M_par": float(np.mean(m_par ** 2)),
+            "peak_frequency": float(peak.frequency or 0.0), "peak_width": float(peak.width or 0.0),
             "mode1_ms": float(ms[0]), "mode2_ms": float(ms[1]) if len(ms) > 1 else 0.0,
             "mode3_ms": float(ms[2]) if len(ms) > 2 else 0.0}
 
@@ -246,10 +246,10 @@ def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: 
         pis.append(fit.Pi.value if fit.Pi else np.nan)
         ds.append(fit.D.value if fit.D else np.nan)
         raw.append(fit.diagnostics.get("raw", {}).get("Pi", np.nan))
-        an = analyze_arrays(arrays, modes=modes)
-        obs.append(_observable_vector(an))
-        mperp.append(np.asarray(an.M_perp))
-        mode_ms.append(an.mode_table.sort_values("index")["polarity_ms"].to_numpy())
+        st = polarity_statistics(arrays, modes=modes, increments=False)
+        obs.append(_observable_vector(st))
+        mperp.append(st.M_perp[st.kept])
+        mode_ms.append(st.polarity_ms)
     return np.array(pis, float), np.array(ds, float), np.array(raw, float), obs, mperp, mode_ms
 
 
@@ -404,11 +404,11 @@ def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwo
                                                            **common)
     else:  # Pi not resolved directly (below threshold): a confidence belt over Pi through the simulator
         out, bias, method, stats, sim_info, belt = _belt(arrays, direct, budget=budget, seed=seed, **common)
-    an = analyze_arrays(arrays, modes=modes)
-    obs_table, gof = _goodness_of_fit(_observable_vector(an), stats["observables"], np.asarray(an.M_perp),
+    data = polarity_statistics(arrays, modes=modes, increments=False)
+    obs_table, gof = _goodness_of_fit(_observable_vector(data), stats["observables"], data.M_perp[data.kept],
                                       stats["M_perp"])
     return IndirectFit(out["Pi"], out["D"], direct, bias, obs_table, gof, stats["n"], _time.perf_counter() - t0,
-                       sim_info, {**stats, "data_analysis": an}, interval_method=method, belt=belt)
+                       sim_info, {**stats, "data_statistics": data}, interval_method=method, belt=belt)
 
 
 def _replica_run(arrays, direct, *, pi, noise, n_replicas, seed, spacing, network, engine, modes, fit_options,
