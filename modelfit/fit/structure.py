@@ -372,6 +372,8 @@ def infer_structure(tracks, *, network: SpringNetwork | None = None, n_blocks: i
     n_obs = int(complete.sum())
     if n_obs < MIN_FRAMES:
         raise TracksFileError(f"only {n_obs} complete frames (need >= {MIN_FRAMES}): too few to measure the structure")
+    # frozen: no node moves by more than rounding (1e-9 lattice spacings) over the record
+    frozen = np.ptp(u[complete], axis=0).max() <= 1e-9 * arrays.lattice_frame().spacing
     t_len = len(complete)
     n_blocks = int(max(2, min(n_blocks, n_obs // 10)))
     blocks = (np.arange(n_blocks) * t_len) // n_blocks
@@ -402,7 +404,7 @@ def infer_structure(tracks, *, network: SpringNetwork | None = None, n_blocks: i
     values = [crit.sse(x) if x is not None else math.inf for x in starts]
     theta = starts[int(np.argmin(values))]
     sse = min(values)
-    if not (np.isfinite(sse) and sse > 0):
+    if frozen or not (np.isfinite(sse) and sse > 0):
         raise TracksFileError("the displacements do not respond to the polarities (a frozen or empty record): "
                               "the structure cannot be measured")
     steps = _STEP * scale
