@@ -31,6 +31,39 @@ def _mean_se(values):
     return float(v.mean()), float(v.std(ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan"), len(v)
 
 
+def _width_scan(table):
+    """Per (Pi, D) of the scan: regime of each width, f3 - f2, and which observations hold; and the claim."""
+    rows, together, faster, regimes_ok = [], [], 0, 0
+    for (pi, d), point in table.groupby(["Pi", "D"]):
+        by_w = {int(w): g for w, g in point.groupby("width")}
+        if not all(w in by_w for w in (2, 3, 4)):
+            continue
+        label = {w: " / ".join(sorted(by_w[w]["regime"].unique())) for w in (2, 3, 4)}  # "a / b": replicas split
+        f2, s2, _ = _mean_se(by_w[2]["peak_frequency"])
+        f3, s3, _ = _mean_se(by_w[3]["peak_frequency"])
+        err = float(np.hypot(s2, s3))
+        up = bool(np.isfinite(err) and f3 - f2 > 2 * err)
+        osc = label[2] == label[3] == "oscillating"
+        dis = label[4] == "disordered"
+        faster += up
+        regimes_ok += osc and dis
+        if osc and dis and up:
+            together.append(f"Pi = {pi:g}, D = {d:g}")
+        rows.append({"Pi": pi, "D": d, "Pi / Pi_c (W = 2, 3, 4)": ", ".join(
+                         f"{float(by_w[w]['Pi'].iloc[0] / by_w[w]['Pi_c'].iloc[0]):.2f}" for w in (2, 3, 4)),
+                     "regime W = 2": label[2], "regime W = 3": label[3], "regime W = 4": label[4],
+                     "f3 - f2": f3 - f2, "se": err, "W = 2, 3 oscillate": "yes" if osc else "no",
+                     "W = 4 disordered": "yes" if dis else "no", "f3 > f2 (2 se)": "yes" if up else "no"})
+    n = len(rows)
+    claim = Claim("fig:zero_gravity e-g + f_osc", "(Pi, D) where W = 2, 3 oscillate, W = 4 is disordered and f3 > f2",
+                  "the experiment", "; ".join(together) if together else f"none of {n} points", "--",
+                  "reproduced" if together else "differs",
+                  f"f3 > f2 at {faster} of {n} points, W = 2, 3 oscillating with W = 4 disordered at {regimes_ok}"
+                  + ("" if together else ": omega_1^2 grows by x1.17 per width step here, too little to put W = 4 "
+                     "far enough below its threshold to be disordered while W = 3 is above its own"))
+    return rows, claim
+
+
 def section_fig1(res, outdir) -> Section:
     """``fig:zero_gravity`` e-j in the model: W = 2, 3, 4 ladders with bending springs, one Pi and D."""
     result = res["fig1_width"]
@@ -95,6 +128,14 @@ def section_fig1(res, outdir) -> Section:
                         ", ".join(f"{by_w[w]['<a_1^2> x 2N']:.0f}" for w in widths), "--",
                         "reproduced" if all(by_w[w]["<a_1^2> x 2N"] > 10 for w in (2, 3) if w in by_w) else "differs",
                         "the polarity condenses on the lowest, transverse mode"))
+    scan_text = ""
+    if "fig1_width_scan" in res:
+        scan_rows, scan_claim = _width_scan(res["fig1_width_scan"].table)
+        claims.append(scan_claim)
+        scan_text = ("\n**Where the three observations could hold together** (`fig1_width_scan`: the same ladders, "
+                     "one Pi and D for the three widths on a grid, 2 replicas each; 'a / b' where the replicas' "
+                     "regimes differ; f3 - f2 with its standard error):\n\n"
+                     + md_table(scan_rows) + "\n")
     first = table.iloc[0]
     body = ("![Fig. 1](fig1.png)\n\n" + md_table(rows) + "\n\n"
             f"The network: `Ladder(W, {int(first['length'])}, bending={first['bending']:g}, "
@@ -111,5 +152,5 @@ def section_fig1(res, outdir) -> Section:
             "on both sides of the threshold at one Pi, not enough for the W = 3 ladder, closer to its threshold, "
             "to oscillate faster than the W = 2 one (near onset f_osc = omega_1^2 F(Pi/omega_1^2, D/omega_1^2) "
             "falls faster with Pi/omega_1^2 than omega_1^2 rises); f_peak is the largest peak of the M_perp "
-            "spectrum, mean and standard error over the replicas that have one.\n")
+            "spectrum, mean and standard error over the replicas that have one.\n" + scan_text)
     return Section("Fig. 1 -- ladders of width W = 2, 3, 4 with springs that bend (fig:zero_gravity)", body, claims)
