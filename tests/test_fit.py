@@ -73,7 +73,7 @@ def test_direct_fit_matches_a_plain_dense_euler_reference():
     u, theta, frame_dt = euler_reference(0.3, 0.1, frames=1500, save_every=10, seed=7)
     net = network()
     fit = estimate_direct(net.positions[None] + u, theta, dt=frame_dt, network=net, reference=net.positions,
-                          units="model")
+                          units="model", exact=True)
     _check(fit.Pi, 0.3, 0.08, "Pi")
     _check(fit.D, 0.1, 0.02, "D")
 
@@ -231,10 +231,13 @@ def test_angle_sums_kernel_equals_the_numpy_reference(frames, n_blocks):
     theta[5, 3], theta[6, 3] = np.pi, 0.0
     seen = np.isfinite(theta)
     starts = (np.arange(n_blocks) * frames) // n_blocks
-    fast = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numba")
-    ref = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numpy")
-    assert set(fast) == set(ref) == set(_kernels.ANGLE_SUMS)
-    for name in _kernels.ANGLE_SUMS:
-        assert fast[name].shape == (n_blocks,)
-        np.testing.assert_allclose(fast[name], ref[name], rtol=1e-12, atol=1e-12 * np.abs(ref[name]).max())
-    assert fast["n"].sum() == np.sum(seen[:-1] & seen[1:])
+    for n_lags in (1, _kernels.ANGLE_LAGS):
+        fast = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numba", n_lags=n_lags)
+        ref = _kernels.angle_sums(q, p, theta, seen, phi, a, lam, 0.7, starts, engine="numpy", n_lags=n_lags)
+        assert set(fast) == set(ref) == set(_kernels.angle_sum_names(n_lags))
+        for name in _kernels.angle_sum_names(n_lags):
+            assert fast[name].shape == (n_blocks,)
+            np.testing.assert_allclose(fast[name], ref[name], rtol=1e-12, atol=1e-12 * np.abs(ref[name]).max())
+        assert fast["n"].sum() == np.sum(seen[:-1] & seen[1:])
+        k = n_lags  # the longest lag's pairs: both increments seen
+        assert fast[f"n{k}"].sum() == np.sum(seen[:-1 - k] & seen[1:-k] & seen[k:-1] & seen[k + 1:])

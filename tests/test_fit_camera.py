@@ -231,6 +231,32 @@ def test_exposure_options_are_checked_once_and_stored(tmp_path):
         "exposure"] == 0.5
 
 
+def test_the_codecs_lag_of_tracked_angles_does_not_bias_d():
+    """H.264's inter-frame prediction makes tracked angles lag the truth and their errors correlate over
+    several frames (bench_fit_video's camera scene, exposure 0): the increments shrink by ~5 %, which a
+    lag-1 noise correction leaves as a -3 % bias of D; the long-run variance of the residuals (lags up
+    to ANGLE_LAGS) is unbiased for any such stationary error, and its interval covers the truth."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_fit_video import scene_of
+
+    from hexbug_tracking.io.tracks import read_tracks
+    from hexbug_tracking.track import track_video
+    from modelfit.scenes.recording import make_scene
+    from modelfit.scenes.scene import parse_scene
+
+    for seed in (0, 1):
+        with tempfile.TemporaryDirectory() as tmp:
+            paths = make_scene(parse_scene(scene_of("nica", 0.0, seed, 1500), source="test"), tmp, progress=False)
+            tracks = track_video(paths["video"], width=2, length=12, exposure=0.0, progress=False)
+            truth = read_tracks(paths["truth"])
+        th, th_true = tracks_to_arrays(tracks).theta, tracks_to_arrays(truth).theta
+        inc, inc_true = (np.angle(np.exp(1j * np.diff(a, axis=0))) for a in (th, th_true))
+        assert np.sum(inc * inc_true) / np.sum(inc_true ** 2) < 0.97     # the hard case: the codec's lag
+        fit = fit_direct(tracks)
+        assert fit.noise.estimator == "covariance"
+        assert fit.D.interval[0] <= 0.01 <= fit.D.interval[1] and abs(fit.D.value / 0.01 - 1) < 0.04
+
+
 @pytest.mark.slow
 def test_the_samples_bias_comes_from_the_codec_not_the_tracker():
     """The bundled sample's tracked angle increments were 0.985 x the true ones: the H.264 codec's

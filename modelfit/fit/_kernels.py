@@ -14,7 +14,7 @@ from scipy import optimize
 from hexbug_tracking.trig import sin_cos_scalar
 
 __all__ = ["OutputError", "grams_numba", "grams_numpy", "fitted_numba", "jackknife_positions", "minimize_log_kappa",
-           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums", "angle_solve"]
+           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums", "angle_sum_names", "angle_solve", "ANGLE_LAGS"]
 
 
 def hold_weights(lam: np.ndarray, dt: float):
@@ -393,51 +393,71 @@ def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
     return z(x), z(y), ok, z(nmu), z(mm)
 
 
-def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm):
-    """Block sums for the angular regression dtheta = beta x + noise (x from :func:`angle_regressor`)."""
+def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm, n_lags=None):
+    """Block sums for the angular regression dtheta = beta x + noise (x from :func:`angle_regressor`),
+    residual products up to lag ``n_lags`` (default :data:`ANGLE_LAGS`)."""
+    n_lags = ANGLE_LAGS if n_lags is None else n_lags
     ok1 = ok[:-1] & ok[1:]
     b = blocks[:-1]
     out = {}
     for name, val in (("n", ok.astype(float)), ("xx", x * x), ("xy", x * y), ("yy", y * y),
                       ("nmu", nmu), ("mm", mm)):
         out[name] = np.bincount(b, weights=val.sum(axis=1), minlength=n_blocks)
-    b1 = blocks[:-2]
     # instrument: the regressor of the previous frame (its angle noise is independent of this increment's)
     out["zy"] = np.bincount(blocks[1:-1], weights=(x[:-1] * y[1:] * ok1).sum(axis=1), minlength=n_blocks)
     out["zx"] = np.bincount(blocks[1:-1], weights=(x[:-1] * x[1:] * ok1).sum(axis=1), minlength=n_blocks)
-    for name, val in (("n1", ok1.astype(float)), ("xx1", x[:-1] * x[1:] * ok1),
-                      ("xy1", (x[:-1] * y[1:] + y[:-1] * x[1:]) * ok1), ("yy1", y[:-1] * y[1:] * ok1)):
-        out[name] = np.bincount(b1, weights=val.sum(axis=1), minlength=n_blocks)
+    for k in range(1, n_lags + 1):  # lag-k pairs (t, t + k), at the block of t
+        okk = ok[:-k] & ok[k:]
+        bk = blocks[:-(k + 1)]
+        for name, val in ((f"n{k}", okk.astype(float)), (f"xx{k}", x[:-k] * x[k:] * okk),
+                          (f"xy{k}", (x[:-k] * y[k:] + y[:-k] * x[k:]) * okk), (f"yy{k}", y[:-k] * y[k:] * okk)):
+            out[name] = np.bincount(bk, weights=val.sum(axis=1), minlength=n_blocks)
     return out
 
 
-#: The block sums of the angle regression, in the row order of :func:`angle_sums_numba`.
-ANGLE_SUMS = ("n", "xx", "xy", "yy", "nmu", "mm", "zy", "zx", "n1", "xx1", "xy1", "yy1")
+#: Lags of the residual autocovariances the angular noise is estimated from: with the variance, their
+#: sum (the long-run variance) is 2 D_r dt whatever the stationary tracking error correlated up to this
+#: lag (H.264's inter-frame prediction makes tracked angles lag the truth: modelfit.fit.noise).
+ANGLE_LAGS = 4
+
+
+def angle_sum_names(n_lags: int = ANGLE_LAGS) -> tuple:
+    """The block sums of the angle regression, in the row order of :func:`angle_sums_numba`."""
+    return ("n", "xx", "xy", "yy", "nmu", "mm", "zy", "zx") + tuple(
+        f"{name}{k}" for k in range(1, n_lags + 1) for name in ("n", "xx", "xy", "yy"))
 
 
 @numba.njit(cache=True, error_model="numpy")
-def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts):
+def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts, n_lags):
     """Compiled :func:`angle_regressor` + :func:`angle_block_stats` for complete states: the same sums
-    (rows :data:`ANGLE_SUMS`, (12, n_blocks)) in one pass over (t, node), no (T, N) temporaries.
+    (rows :func:`angle_sum_names`, (8 + 4 n_lags, n_blocks)) in one pass over (t, node), no (T, N) temporaries.
 
     ``theta`` (T, N) with 0 where not seen, ``theta_ok`` (T, N) whether seen; an increment counts when
     both of its ends are seen. Block ``b`` holds the increments ``t`` from ``starts[b]`` to the next
     start (the last block ends at T - 1); the instrument pairs ``(t - 1, t)`` go to the block of ``t``,
-    the lag-1 pairs to the block of ``t - 1`` (as ``angle_block_stats``).
+    the lag-k pairs ``(t - k, t)`` to the block of ``t - k`` (as ``angle_block_stats``).
     """
     t_len, n = theta.shape
     n_blocks = starts.size
-    out = np.zeros((12, n_blocks))
+    out = np.zeros((8 + 4 * n_lags, n_blocks))
     two_pi = 2.0 * np.pi
-    x_prev = np.zeros(n)
-    y_prev = np.zeros(n)
-    ok_prev = np.zeros(n, dtype=np.bool_)
+    ring = n_lags + 1                           # the last n_lags increments of each node, and their blocks
+    x_past = np.zeros((n, ring))
+    y_past = np.zeros((n, ring))
+    ok_past = np.zeros((n, ring), dtype=np.bool_)
+    block_of = np.zeros(ring, dtype=np.int64)
+    past_slot = np.zeros(ring, dtype=np.int64)
+    lag = np.zeros(4 * n_lags)                  # lag sums of pairs whose first increment is in this block
     for b in range(n_blocks):
         t_end = starts[b + 1] if b + 1 < n_blocks else t_len - 1
         s_n = s_xx = s_xy = s_yy = s_nmu = s_mm = s_zy = s_zx = 0.0
-        l_n = l_xx = l_xy = l_yy = 0.0       # lag-1 pairs whose first increment is in this block
+        lag[:] = 0.0
         for t in range(starts[b], min(t_end, t_len - 1)):
-            first = t == starts[b]
+            slot = t % ring
+            block_of[slot] = b
+            n_back = min(n_lags, t)
+            for k in range(1, n_back + 1):
+                past_slot[k] = (t - k) % ring
             for i in range(n):
                 ok = theta_ok[t, i] and theta_ok[t + 1, i]
                 x = 0.0
@@ -454,24 +474,30 @@ def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts):
                     s_yy += y * y
                     s_nmu += cs * kmu[t, i, 0] + sn * kmu[t, i, 1]
                     s_mm += sn * sn * mxx[i] + cs * cs * myy[i] - 2.0 * sn * cs * mxy[i]
-                    if t > 0 and ok_prev[i]:   # the pair (t - 1, t)
-                        xp = x_prev[i]
-                        yp = y_prev[i]
-                        s_zy += xp * y
-                        s_zx += xp * x
-                        if first:              # t - 1 lies in the previous block
-                            out[8, b - 1] += 1.0
-                            out[9, b - 1] += xp * x
-                            out[10, b - 1] += xp * y + yp * x
-                            out[11, b - 1] += yp * y
-                        else:
-                            l_n += 1.0
-                            l_xx += xp * x
-                            l_xy += xp * y + yp * x
-                            l_yy += yp * y
-                x_prev[i] = x
-                y_prev[i] = y
-                ok_prev[i] = ok
+                    for k in range(1, n_back + 1):           # the pairs (t - k, t)
+                        past = past_slot[k]
+                        if not ok_past[i, past]:
+                            continue
+                        xp = x_past[i, past]
+                        yp = y_past[i, past]
+                        if k == 1:
+                            s_zy += xp * y                   # instrument pairs at the block of t
+                            s_zx += xp * x
+                        r = 8 + 4 * (k - 1)
+                        bk = block_of[past]
+                        if bk == b:
+                            lag[r - 8] += 1.0
+                            lag[r - 7] += xp * x
+                            lag[r - 6] += xp * y + yp * x
+                            lag[r - 5] += yp * y
+                        else:                                # t - k lies in an earlier block
+                            out[r, bk] += 1.0
+                            out[r + 1, bk] += xp * x
+                            out[r + 2, bk] += xp * y + yp * x
+                            out[r + 3, bk] += yp * y
+                x_past[i, slot] = x
+                y_past[i, slot] = y
+                ok_past[i, slot] = ok
         out[0, b] += s_n
         out[1, b] += s_xx
         out[2, b] += s_xy
@@ -480,34 +506,35 @@ def angle_sums_numba(du, kmu, theta, theta_ok, mxx, myy, mxy, starts):
         out[5, b] += s_mm
         out[6, b] += s_zy
         out[7, b] += s_zx
-        out[8, b] += l_n
-        out[9, b] += l_xx
-        out[10, b] += l_xy
-        out[11, b] += l_yy
+        for r in range(4 * n_lags):
+            out[8 + r, b] += lag[r]
     return out
 
 
-def angle_sums(q, p, theta, theta_ok, phi, a, lam, v0, starts, engine: str = "numba"):
-    """Block sums of the angle regression (dict of (n_blocks,) arrays, keys :data:`ANGLE_SUMS`) for
-    complete model states ``q``, ``p`` (T, K), time blocks beginning at the frames ``starts``: the
-    numba kernel, or the numpy reference (:func:`angle_regressor` and :func:`angle_block_stats`)."""
+def angle_sums(q, p, theta, theta_ok, phi, a, lam, v0, starts, engine: str = "numba", n_lags: int = ANGLE_LAGS):
+    """Block sums of the angle regression (dict of (n_blocks,) arrays, keys :func:`angle_sum_names`) for
+    complete model states ``q``, ``p`` (T, K), time blocks beginning at the frames ``starts``, residual
+    products up to lag ``n_lags``: the numba kernel, or the numpy reference (:func:`angle_regressor`
+    and :func:`angle_block_stats`)."""
     th0 = np.where(theta_ok, theta, 0.0)
     c = np.zeros_like(lam)
     starts = np.asarray(starts, np.int64)
     if engine == "numba":
         du, kmu, (mxx, myy, mxy) = _drift_terms(q, p, phi, a, lam, v0, c)
-        return dict(zip(ANGLE_SUMS, angle_sums_numba(du, kmu, th0, theta_ok, mxx, myy, mxy, starts)))
+        return dict(zip(angle_sum_names(n_lags), angle_sums_numba(du, kmu, th0, theta_ok, mxx, myy, mxy, starts,
+                                                                  n_lags)))
     x, y, ok, nmu, mm = angle_regressor(q, p, th0, np.ones(len(q), bool), phi, a, lam, v0, c)
     ok &= theta_ok[:-1] & theta_ok[1:]
     for arr in (x, y, nmu, mm):  # fresh arrays: zeroed in place where an increment is missing
         arr[~ok] = 0.0
     blocks = np.searchsorted(starts, np.arange(len(q)), side="right") - 1
-    return angle_block_stats(x, y, ok, blocks, len(starts), nmu, mm)
+    return angle_block_stats(x, y, ok, blocks, len(starts), nmu, mm, n_lags)
 
 
 def angle_solve(s, noise_on):
-    """beta, residual variance g0 and lag-1 autocovariance g1 of the angular regression from sums."""
-    n, n1 = s["n"], max(s["n1"], 1.0)
+    """beta, the residual variance g0, lag-1 autocovariance g1 and the sum of the autocovariances of the
+    lags the block sums hold (1 to :data:`ANGLE_LAGS`) of the angular regression."""
+    n = s["n"]
     if noise_on and s["zx"] > 0:
         # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
         # instrumental variable = the previous frame's regressor
@@ -515,5 +542,6 @@ def angle_solve(s, noise_on):
     else:
         beta = s["xy"] / s["xx"] if s["xx"] > 0 else 0.0
     g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
-    g1 = (s["yy1"] - beta * s["xy1"] + beta ** 2 * s["xx1"]) / n1
-    return beta, g0, g1
+    lags = [(s[f"yy{k}"] - beta * s[f"xy{k}"] + beta ** 2 * s[f"xx{k}"]) / max(s[f"n{k}"], 1.0)
+            for k in range(1, ANGLE_LAGS + 1) if f"n{k}" in s]
+    return beta, g0, lags[0], float(sum(lags))

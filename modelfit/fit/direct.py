@@ -61,6 +61,7 @@ from hexbug_tracking.lattice import NormalModes, SpringNetwork, normal_modes
 from hexbug_tracking.trig import sin_cos
 
 from ._kernels import (
+    ANGLE_LAGS,
     OutputError,
     angle_solve,
     angle_sums,
@@ -287,17 +288,22 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     q_model, r_fit = oe.fitted(lk, v0)
     lam = oe.kappas(lk) * omega2
     a = np.exp(-lam * dt)
-    ang = angle_sums(q_model, p, theta, np.isfinite(theta), phi, a, lam, v0, starts, engine=engine)
+    angle_args = (q_model, p, theta, np.isfinite(theta), phi, a, lam, v0, starts)
+    # an exact record needs the longer lags only if it shows noise after all (below)
+    ang = angle_sums(*angle_args, engine=engine, n_lags=1 if exact else ANGLE_LAGS)
     angsum = {k: v.sum() for k, v in ang.items()}
     diag["angle_increments"] = int(angsum["n"])
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
 
-    beta0, g0_0, g1_0 = angle_solve(angsum, False)
+    beta0, g0_0, g1_0, _ = angle_solve(angsum, False)
     ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
     if noise_correction == "auto":
         noise_on = bool(not exact or ang_noise_z > _NOISE_Z)
     else:
         noise_on = noise_correction == "on"
+    if noise_on and exact:
+        ang = angle_sums(*angle_args, engine=engine, n_lags=ANGLE_LAGS)
+        angsum = {k: v.sum() for k, v in ang.items()}
     diag["noise_correction"] = noise_on
     diag["noise_detection_z"] = float(ang_noise_z)
     blur = blur_coefficient(exposure or 0.0)
@@ -305,8 +311,11 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     def derive(lkk, v0_, angs):
         kappa = float(np.exp(lkk[0]))
         kappa_perp = float(np.exp(lkk[-1]))
-        beta, g0, g1 = angle_solve(angs, noise_on)
-        two_dr_dt = g0 + 2 * g1 if noise_on else g0
+        beta, g0, g1, g_lags = angle_solve(angs, noise_on)
+        # with measurement noise: the long-run variance g0 + 2 (g1 + ... + g_K), 2 D_r dt for any
+        # stationary tracking error correlated over up to K = ANGLE_LAGS frames (white noise, motion blur,
+        # the lag of H.264's inter-frame prediction); without: the variance
+        two_dr_dt = g0 + 2 * g_lags if noise_on else g0
         # sampling-interval correction: the angular noise of the interval moves the polarities, which
         # changes their drift within the same interval (directly, by n . kappa M u, and through the
         # displacements that follow the polarity); to first order the residual variance is

@@ -9,17 +9,25 @@ single-particle-tracking results of Berglund 2010, Vestergaard, Blainey & Flyvbj
     <d_t d_{t+1}>   = 2 D_r dt R - sigma^2                 R = e / 6 (a uniform shutter)
     <d_t d_{t+k}>   = 0 for k >= 2
 
-so ``<d^2> + 2 <d d'> = 2 D_r dt`` whatever the blur and the noise: the *covariance-based* estimator
-of the direct fit (``estimator="covariance"``). It needs neither; the exposure and the noise enter
-only through ``<d d'>``, so one of them follows from the other: the angular noise from a known
-exposure, or the exposure from the tracker's own ``sigma_theta`` (per-row quality columns of the
-tracks table). Without either, the fit assumes the given or default exposure and says so. The same
-holds for the video codec's inter-frame prediction, which smooths a compressed video in time like
-a short exposure (the bundled sample: tracked angle increments 0.985 x the true ones, lag-1
-correlation of the increments positive).
+so ``<d^2> + 2 <d d'> = 2 D_r dt`` whatever the blur and the noise. The video codec adds an error
+correlated over several frames: H.264's inter-frame prediction carries part of a frame's picture
+over from its neighbours, so tracked angles lag the truth (bench_fit_video's camera scene at quality
+81: increments 0.94 x the true ones, angle errors of 1.7 deg with autocorrelation 0.17, 0.09, 0.05,
+0.04 at lags 1-4; the same frames in MJPG: slope 1.000, 0.2 deg, white). For any stationary error
+``<d_t d_{t+k}>`` sums to zero over the lags (the increments of a stationary series telescope), so the
+*long-run variance* ``<d^2> + 2 sum_{k=1..K} <d_t d_{t+k}> = 2 D_r dt`` holds for blur, white noise and
+such correlated errors alike, up to the error correlation beyond ``K``
+(:data:`~modelfit.fit._kernels.ANGLE_LAGS` = 4: on that scene the ratio to the truth's is 0.965 with
+lag 1 only, 0.994 with 4): the *covariance-based* estimator of the direct fit
+(``estimator="covariance"``), applied to the residuals of the angle regression. It needs neither the
+exposure nor the noise; they enter only through the lag-1 term, so one of them follows from the
+other: the angular noise from a known exposure, or the exposure from the tracker's own
+``sigma_theta`` (per-row quality columns of the tracks table). Without either, the fit assumes the
+given or default exposure and says so.
 
-The *variance* estimator (``<d^2> = 2 D_r dt``, twice as precise) is exact only for records without
-blur or noise: the simulator's, a scene's ground truth (exact records,
+The *variance* estimator (``<d^2> = 2 D_r dt``, about three times as precise: each extra lag adds
+the sampling noise of one autocovariance) is exact only for records without blur or noise: the
+simulator's, a scene's ground truth (exact records,
 :attr:`hexbug_tracking.io.metadata.Metadata.is_exact`), where it is kept unless the lag-1
 autocovariance shows localization noise.
 
