@@ -51,8 +51,8 @@ from .observables import (
 from .regime import Regime, classify_regime
 from .spectrum import PeakResult
 
-__all__ = ["Analysis", "PolarityStatistics", "analyze_tracks", "analyze_arrays", "polarity_statistics", "write_analysis", "format_analysis", "OUTPUT_FILES",
-           "TIME_UNIT_NAMES"]
+__all__ = ["Analysis", "PolarityStatistics", "analyze_tracks", "analyze_arrays", "polarity_statistics",
+           "write_analysis", "format_analysis", "OUTPUT_FILES", "TIME_UNIT_NAMES"]
 
 #: Files written by :func:`write_analysis`, in order.
 OUTPUT_FILES = ("observables.csv", "modes.csv", "psd.csv", "summary.json", "polarizations.png",
@@ -184,12 +184,17 @@ class PolarityStatistics:
     M_par, M_perp : (T,) float arrays
         On the full frame grid, NaN where not kept.
     seen : (T, N) bool array
+    a_pol : (F, 2N) float array
+        Polarity projections on the modes in the ``mode_frames``.
     polarity_ms : (2N,) float array
         ``<a_k^2>`` of the polarity on each mode, over ``mode_frames``.
     mode_frames : (T,) bool array
-        Frames of the mode projections; ``mode_scale`` (T,) rescales zero-filled frames (``policy``).
+        Frames of the mode projections; ``mode_scale`` (T,) rescales zero-filled frames.
+    policy : str
+        Which frames the projections use (complete frames, or zero-filled ones if none is complete).
     segment : (start, stop)
-        The longest gap-free stretch of the gap-filled ``M_perp`` (spectrum, regime).
+        The longest gap-free stretch of the gap-filled ``M_perp`` (spectrum, regime); ``n_filled``
+        samples were interpolated.
     regime : Regime
         Of that stretch; its ``psd`` and ``peak`` are the spectrum's.
     """

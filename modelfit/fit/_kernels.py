@@ -14,7 +14,8 @@ from scipy import optimize
 from hexbug_tracking.trig import sin_cos_scalar
 
 __all__ = ["OutputError", "grams_numba", "grams_numpy", "fitted_numba", "jackknife_positions", "minimize_log_kappa",
-           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums", "angle_sum_names", "angle_solve", "ANGLE_LAGS"]
+           "refine_log_kappa", "angle_regressor", "angle_block_stats", "angle_sums_numba", "angle_sums",
+           "angle_sum_names", "angle_solve", "ANGLE_LAGS"]
 
 
 def hold_weights(lam: np.ndarray, dt: float):
@@ -365,7 +366,8 @@ def _drift_terms(q, p, phi, a, lam, v0, c):
     h = lam * dt
     m = np.where(h < 1e-4, dt * dt / 2 * (1 - h / 3), dt / lam - one_a / lam ** 2)
     bm = (phi * m) @ phi.T
-    return du, kmu, (np.diag(bm)[0::2].copy(), np.diag(bm)[1::2].copy(), bm[2 * np.arange(n), 2 * np.arange(n) + 1].copy())
+    diag = np.diag(bm)
+    return du, kmu, (diag[0::2].copy(), diag[1::2].copy(), bm[2 * np.arange(n), 2 * np.arange(n) + 1])
 
 
 def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
@@ -378,7 +380,7 @@ def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
     the polarities within the frame). Returns x (T-1, N), the increments y (T-1, N), the validity
     mask and the two terms of the sampling-interval correction (T-1, N): ``n . (kappa M u)`` and
     ``n_perp . [Phi diag(m(lam)) Phi^T]_ii n_perp``, ``m(lam) = dt/lam - (1 - exp(-lam dt))/lam^2``
-    (see ``_noise_time`` of :mod:`modelfit.fit.direct`).
+    (the sampling-interval correction of the noise in :func:`modelfit.fit.direct.estimate_direct`).
     """
     du, kmu, (mxx, myy, mxy) = _drift_terms(q, p, phi, a, lam, v0, c)
     th = theta[:-1]                                                 # the state at t, t < T - 1
