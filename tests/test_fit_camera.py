@@ -293,10 +293,9 @@ def test_the_samples_bias_comes_from_the_codec_not_the_tracker():
 def test_fit_on_tracked_video_with_full_exposure_motion_blur():
     """End to end (bench_fit_video's own scene, render -> hexbug track -> hexbug fit), the noise-induced
     oscillation filmed with the shutter open the whole frame interval: the naive fit's D is biased by
-    about -45 %, the camera fit removes most of it, the same seeds' truth tables fit D within 3 % (Pi,
-    whose sampling error at 1500 frames is ~4 %, within 12 % for both).
-    (The camera fit is still -6..-8 % off in D here, and its Pi interval can miss: the goal of 1.2x the
-    truth fit's error and nominal coverage is not reached yet.)"""
+    about -45 %, the camera fit's D is within 5 % and its interval covers the truth, the same seeds'
+    truth tables fit D within 3 % (Pi, whose sampling error at 1500 frames is ~4 %, within 12 % for
+    both)."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     from bench_fit_video import one_seed
 
@@ -304,7 +303,8 @@ def test_fit_on_tracked_video_with_full_exposure_motion_blur():
     by_fit = {name: [r for r in rows if r["fit"] == name] for name in ("camera", "naive", "truth")}
     err = {name: np.array([r["D"] / r["D_true"] - 1 for r in group]) for name, group in by_fit.items()}
     assert np.all(err["naive"] < -0.3)                     # the hard case: exposure averaging happened
-    assert np.all(np.abs(err["camera"]) < 0.12) and np.all(np.abs(err["camera"]) < np.abs(err["naive"]) / 3)
+    assert np.all(np.abs(err["camera"]) < 0.05) and np.all(np.abs(err["camera"]) < np.abs(err["naive"]) / 3)
+    assert all(r["D_lo"] <= r["D_true"] <= r["D_hi"] for r in by_fit["camera"])
     assert np.all(np.abs(err["truth"]) < 0.03)
     for name in ("camera", "truth"):
         assert all(abs(r["Pi"] / r["Pi_true"] - 1) < 0.12 for r in by_fit[name]), [r["Pi"] for r in by_fit[name]]
