@@ -257,7 +257,6 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     diag["position_samples"] = n_obs
     n_blocks = int(max(2, min(n_blocks, n_obs // 10 if n_obs else 2)))
     starts = (np.arange(n_blocks) * t_len) // n_blocks
-    blocks = np.searchsorted(starts, np.arange(t_len), side="right") - 1
     diag["jackknife_blocks"] = n_blocks if jackknife else 0
     if n_obs < MIN_FRAMES:
         return _failed(f"only {n_obs} complete frames (need >= {MIN_FRAMES}): too few frames to fit",

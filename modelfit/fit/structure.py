@@ -54,8 +54,7 @@ from hexbug_tracking.engine import resolve_engine
 from hexbug_tracking.errors import ParameterError, TracksFileError
 from hexbug_tracking.io.files import to_json
 from hexbug_tracking.progress import progress as progress_bar
-from hexbug_tracking.lattice import (SpringNetwork, dynamical_matrix, dynamical_matrix_terms, normal_modes,
-                                     with_bending)
+from hexbug_tracking.lattice import SpringNetwork, dynamical_matrix_terms, normal_modes, with_bending
 
 from ._kernels import OutputError, minimize_log_kappa
 from .direct import MAX_GAP, MIN_FRAMES
