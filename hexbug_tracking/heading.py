@@ -19,7 +19,11 @@ decoded headings). The head's side then follows a two-state hidden Markov chain 
 from one frame to the next the heading turns by a wrapped normal angle (its spread estimated from
 the data, widened over missing frames and by the axis's measurement error), with a small floor
 for fast turns and blurred frames; forward-backward gives every frame's posterior probability of
-its chosen side. The evidence is weighed over the whole recording, and re-weighed after every
+its chosen side. Where the motion explains the turns (a Hexbug turns toward its ring's velocity,
+``d theta / dt = Pi n x du/dt``; far above threshold by tens of degrees per frame), the turn is
+centred on the one ``n x du`` predicts, with the residuals' much narrower spread: a turn the
+other side would need is then told apart even when it is as large as the true one
+(:func:`_turn_model`). The evidence is weighed over the whole recording, and re-weighed after every
 occlusion, fast turn or blurred frame, where the chain's coupling is weak.
 
 The physics also checks the marker: when the body offset and the motion say, over all nodes, that
@@ -48,6 +52,8 @@ LOW_CONFIDENCE = 0.9
 TURN_FLOOR = 1e-3
 #: Largest |log-likelihood ratio| one frame's evidence may contribute.
 MAX_FRAME_LLR = 12.0
+#: The motion's prediction of the turns is used when it narrows their spread below this fraction.
+DRIVE_MIN_GAIN = 0.7
 
 
 class HeadingResult:
@@ -142,29 +148,40 @@ def _turn_spread(axis):
     return np.clip(med / 0.6745, 1e-3, 1.0)
 
 
-def _decode(axis, llr, spread, sigma_axis):
-    """Forward-backward over frames of the two-state chain; returns side (+1/-1) and posterior (T, N)."""
+def _decode(axis, llr, spread, sigma_axis, drive=None):
+    """Forward-backward over frames of the two-state chain; returns side (+1/-1) and posterior (T, N).
+
+    State 0 is the head at the ``+axis`` end, state 1 at the other. From one seen frame to the next
+    the heading turns by a wrapped normal angle of spread ``spread`` (N,) or (T, N) (per node, or per
+    node and frame), centred on 0, or with ``drive`` (T, N) on the turn the motion predicts
+    (:func:`_turn_model`): ``drive[k]`` when the head was at ``+axis`` on frame ``k - 1``,
+    ``-drive[k]`` when it was at the other end.
+    """
     t, n = axis.shape
     seen = np.isfinite(axis)
+    spread = np.broadcast_to(spread, (t, n))
+    drive = np.zeros((t, n)) if drive is None else np.nan_to_num(drive)
     log_fwd = np.zeros((t, n, 2))
     prev_axis = np.full(n, np.nan)
     prev_sig = np.zeros(n)
     gap = np.zeros(n)
-    trans = np.zeros((t, n, 2))  # log p(stay), log p(switch) from the last seen frame to this one
+    trans = np.zeros((t, n, 2, 2))  # log p(side on this frame | side on the last seen frame): [from, to]
     emit = np.stack([llr / 2, -llr / 2], axis=-1)
     state = np.full((n, 2), -np.log(2.0))
     for k in range(t):
         ok = seen[k]
         have = ok & np.isfinite(prev_axis)
-        d = np.angle(np.exp(1j * (axis[k] - prev_axis)))
-        var = spread ** 2 * (gap + 1) + prev_sig ** 2 + np.nan_to_num(sigma_axis[k]) ** 2
-        stay = np.exp(-d ** 2 / (2 * var))
-        switch = np.exp(-(np.pi - np.abs(d)) ** 2 / (2 * var))
-        total = stay + switch
-        p_stay = np.where(have, (1 - 2 * TURN_FLOOR) * np.nan_to_num(stay / total, nan=0.5) + TURN_FLOOR, 0.5)
-        trans[k, :, 0], trans[k, :, 1] = np.log(p_stay), np.log1p(-p_stay)
-        new = np.stack([np.logaddexp(state[:, 0] + trans[k, :, 0], state[:, 1] + trans[k, :, 1]),
-                        np.logaddexp(state[:, 1] + trans[k, :, 0], state[:, 0] + trans[k, :, 1])], axis=-1)
+        d = np.angle(np.exp(1j * (axis[k] - prev_axis)))  # the heading's turn if the side stays
+        var = spread[k] ** 2 * (gap + 1) + prev_sig ** 2 + np.nan_to_num(sigma_axis[k]) ** 2
+        mean = np.where(gap == 0, drive[k], 0.0)
+        for i, sign in enumerate((1.0, -1.0)):
+            stay = np.exp(-np.angle(np.exp(1j * (d - sign * mean))) ** 2 / (2 * var))
+            switch = np.exp(-np.angle(np.exp(1j * (d + np.pi - sign * mean))) ** 2 / (2 * var))
+            p_stay = np.where(have, (1 - 2 * TURN_FLOOR) * np.nan_to_num(stay / (stay + switch), nan=0.5)
+                              + TURN_FLOOR, 0.5)
+            trans[k, :, i, i], trans[k, :, i, 1 - i] = np.log(p_stay), np.log1p(-p_stay)
+        new = np.stack([np.logaddexp(state[:, 0] + trans[k, :, 0, j], state[:, 1] + trans[k, :, 1, j])
+                        for j in range(2)], axis=-1)
         new = new + emit[k]
         new -= np.logaddexp(new[:, 0], new[:, 1])[:, None]
         state = np.where(ok[:, None], new, state)
@@ -176,15 +193,13 @@ def _decode(axis, llr, spread, sigma_axis):
     back = np.zeros((n, 2))
     post = np.full((t, n), np.nan)
     side = np.zeros((t, n))
-    next_trans = np.zeros((n, 2))
+    next_trans = np.zeros((n, 2, 2))
     next_emit = np.zeros((n, 2))
     have_next = np.zeros(n, bool)
     for k in range(t - 1, -1, -1):
         ok = seen[k]
-        nb = np.stack([np.logaddexp(next_trans[:, 0] + next_emit[:, 0] + back[:, 0],
-                                    next_trans[:, 1] + next_emit[:, 1] + back[:, 1]),
-                       np.logaddexp(next_trans[:, 1] + next_emit[:, 0] + back[:, 0],
-                                    next_trans[:, 0] + next_emit[:, 1] + back[:, 1])], axis=-1)
+        nb = np.stack([np.logaddexp(next_trans[:, i, 0] + next_emit[:, 0] + back[:, 0],
+                                    next_trans[:, i, 1] + next_emit[:, 1] + back[:, 1]) for i in range(2)], axis=-1)
         nb = np.where(have_next[:, None], nb, 0.0)
         nb -= np.logaddexp(nb[:, 0], nb[:, 1])[:, None]
         lp = log_fwd[k] + nb
@@ -192,10 +207,48 @@ def _decode(axis, llr, spread, sigma_axis):
         post[k] = np.where(ok, np.maximum(p_plus, 1 - p_plus), np.nan)
         side[k] = np.where(ok, np.where(p_plus >= 0.5, 1.0, -1.0), 0.0)
         back = np.where(ok[:, None], nb, back)
-        next_trans = np.where(ok[:, None], trans[k], next_trans)
+        next_trans = np.where(ok[:, None, None], trans[k], next_trans)
         next_emit = np.where(ok[:, None], emit[k], next_emit)
         have_next |= ok
     return side, post
+
+
+def _turn_model(axis, side, positions, spread):
+    """The turn the motion predicts, where it explains the turning: ``(spread, drive)`` or None.
+
+    A Hexbug turns toward its ring's velocity (``d theta / dt = Pi n x du/dt``, the self-alignment
+    of ``eq:N_harmonic_approx``): the heading's turn from frame ``k - 1`` to ``k`` is regressed on
+    ``n_{k-1} x (u_k - u_{k-1})`` over the decoded headings ``side`` (one gain for all nodes, refitted
+    once without the turns beyond 3 robust standard deviations, e.g. the flipped frames of a first
+    decoding). ``drive`` (T, N) is the predicted turn with the head at the ``+axis`` end on frame
+    ``k - 1`` (NaN where unknown), ``spread`` (T, N) the residuals' robust spread per node where the
+    drive is known and the plain ``spread`` elsewhere. None when the prediction narrows the turns by
+    less than :data:`DRIVE_MIN_GAIN` (noise-driven turning, a frozen ladder): the chain then keeps
+    its turns centred on 0.
+    """
+    heading = axis + np.where(side < 0, np.pi, 0.0)
+    turn = np.angle(np.exp(1j * np.diff(heading, axis=0)))
+    step = np.diff(positions, axis=0)
+    torque = np.cos(axis[:-1]) * step[..., 1] - np.sin(axis[:-1]) * step[..., 0]  # u_axis x du, head at +axis
+    x = torque * side[:-1]
+    ok = np.isfinite(turn) & np.isfinite(x)
+    if ok.sum() < 20 or not np.any(x[ok] != 0):
+        return None
+    keep = ok.copy()
+    for _ in range(2):
+        gain = np.sum(turn[keep] * x[keep]) / np.sum(x[keep] ** 2)
+        resid = np.where(ok, turn - gain * x, np.nan)
+        scale = 1.4826 * np.nanmedian(np.abs(resid))
+        keep = ok & (np.abs(resid) <= 3 * scale)
+    narrow = np.array([1.4826 * np.median(np.abs(c[np.isfinite(c)])) if np.isfinite(c).any() else np.nan
+                       for c in resid.T])
+    narrow = np.clip(np.nan_to_num(narrow, nan=1.0), 1e-3, 1.0)
+    if not np.median(narrow) < DRIVE_MIN_GAIN * np.median(spread):
+        return None
+    drive = np.full(axis.shape, np.nan)
+    drive[1:] = gain * torque
+    known = np.isfinite(drive)
+    return np.where(known, narrow[None], spread[None]), drive
 
 
 def _window_min(post, window):
@@ -274,9 +327,9 @@ def resolve_headings(axis, positions, *, body=None, marker=None, marker_weight=N
             if have.any():
                 mu = np.where(have, np.median(mu[have]), 0.0)
         params[kind] = [mu, sigma, np.ones(n)]
-    def decode(kinds, marker_sign=1.0):
+    def decode(kinds, marker_sign=1.0, turns=None):
         llr = sum(_llr(streams[k], *params[k]) * (marker_sign if k == "marker" else 1.0) for k in kinds)
-        side, post = _decode(axis, llr, spread, sigma_axis)
+        side, post = _decode(axis, llr, *((spread, sigma_axis) if turns is None else (turns[0], sigma_axis, turns[1])))
         return np.where(side != 0, side, np.nan), post
 
     # the physics checks the marker: where the body offset and the motion alone decide the headings
@@ -290,8 +343,11 @@ def resolve_headings(axis, positions, *, body=None, marker=None, marker_weight=N
         n_marked = max(int(np.isfinite(z_marker).sum()), 1)
         if z_phys > 3 * np.sqrt(len(physics) * n) and np.nansum(z_marker) < -3 * np.sqrt(n_marked):
             marker_sign = -1.0
-    for _ in range(2):
-        signed, post = decode(streams, marker_sign)
+    turns = None
+    for it in range(3):  # the third pass only where the motion predicts the turns (its gain refitted)
+        if it == 2 and turns is None:
+            break
+        signed, post = decode(streams, marker_sign, turns)
         # refine: signed means, residual scatter and correlation time on the decoded headings
         for kind, x in streams.items():
             aligned = x * signed * (marker_sign if kind == "marker" else 1.0)
@@ -302,6 +358,7 @@ def resolve_headings(axis, positions, *, body=None, marker=None, marker_weight=N
                 have = np.isfinite(aligned).sum(axis=0) > 1
                 mu = np.where(have, np.median(mu[have]), 0.0) if have.any() else mu
             params[kind] = [mu, np.maximum(sigma, 1e-9), tau]
+        turns = _turn_model(axis, np.nan_to_num(signed), positions, spread)
     side = np.nan_to_num(signed)
     theta = np.angle(np.exp(1j * (axis + np.where(side < 0, np.pi, 0.0))))
     theta = np.where(theta <= -np.pi, np.pi, theta)

@@ -67,3 +67,34 @@ def test_a_long_gap_is_bridged_by_the_evidence_after_it():
     res = resolve_headings(**rec)
     assert np.isnan(res.theta[200:260, 1]).all() and np.isnan(res.posterior[200:260, 1]).all()
     assert not _flipped(res.theta, heading)[np.isfinite(res.theta)].any()
+
+
+def _self_aligning_record(seed=0, t=3000, n=6, gain=1.2, turn_noise=0.2, body=0.3):
+    """Hexbugs that turn toward their ring's velocity by tens of degrees per frame (the collective
+    rotation far above threshold): turn = gain * (n x du) + noise; weak body offset per frame."""
+    rng = np.random.default_rng(seed)
+    steps = rng.normal(0, 0.8, (t, n, 2))
+    heading = np.empty((t, n))
+    heading[0] = rng.uniform(-np.pi, np.pi, n)
+    for k in range(1, t):
+        cross = np.cos(heading[k - 1]) * steps[k - 1, :, 1] - np.sin(heading[k - 1]) * steps[k - 1, :, 0]
+        heading[k] = heading[k - 1] + gain * cross + rng.normal(0, turn_noise, n)
+    n_vec = np.stack([np.cos(heading), np.sin(heading)], -1)
+    positions = np.concatenate([np.zeros((1, n, 2)), np.cumsum(steps[:-1], axis=0)])
+    axis = heading + np.pi * rng.integers(0, 2, (t, n)) + rng.normal(0, 0.02, (t, n))
+    return heading, {"axis": axis, "positions": positions, "body": body * n_vec + rng.normal(0, 1.0, (t, n, 2))}
+
+
+def test_fast_self_aligned_turns_follow_the_motion(monkeypatch):
+    """Turns of ~40 degrees per frame driven by the ring's motion: the chain that predicts each turn
+    from n x du flips far fewer frames than turns centred on 0 (the model without the prediction)."""
+    import hexbug_tracking.heading as heading_module
+
+    heading, rec = _self_aligning_record()
+    turns = np.abs(np.angle(np.exp(1j * np.diff(heading, axis=0))))
+    assert np.median(turns) > np.radians(30)  # the hard case: fast turns
+    with_drive = _flipped(resolve_headings(**rec).theta, heading).mean()
+    monkeypatch.setattr(heading_module, "_turn_model", lambda *a, **k: None)
+    without = _flipped(resolve_headings(**rec).theta, heading).mean()
+    assert without > 0.01  # turns centred on 0 cannot follow them
+    assert with_drive < without / 5 and with_drive < 0.005, (with_drive, without)
