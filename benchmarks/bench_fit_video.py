@@ -16,11 +16,15 @@ Frames of 640 x 368 pixels at 5 px/cm (rings of 14 px outer radius, inside the t
 10-60 px), 30 frames per second. Regimes: ``nica``, the noise-induced oscillation of the paper's W = 2, L = 12 ladder
 (Pi / omega_1^2 = 4.17, D = 1e-2), and ``rotation``, the collective rotation far above threshold
 (Pi / omega_1^2 = 100, D = 1e-2), filmed so that the polarities turn about a tenth of a turn between
-frames. Exposures 0, 0.5 and 1.0 of the frame interval.
+frames; and ``rotation_q95``, the same encoded at quality 95 (x264 crf 18, "visually lossless") instead of
+81 (crf 23, x264's default): in the rotation the errors of the codec's inter-frame prediction, which lag
+the fast turns, are what biases the fit (one seed at exposure 0: Pi +3.3 % at quality 81, +1.8 % at 95,
++0.3 % lossless, the truth table's -0.3 %).
+Exposures 0, 0.5 and 1.0 of the frame interval.
 
 Writes ``fit_video.csv`` (one row per seed and fit), ``fit_video_summary.csv`` (per regime, exposure
 and fit: the median |relative error| of Pi and D, the coverage of the 95 % intervals with its
-Clopper-Pearson 95 % band) and ``fit_video.png`` into ``outdir``. ``--full`` runs 34 seeds per
+Clopper-Pearson 95 % band, the fraction of fits the goodness-of-fit check flags) and ``fit_video.png`` into ``outdir``. ``--full`` runs 34 seeds per
 (regime, exposure), i.e. 102 fits per regime, of 3000 frames each (a CPU-hour or two); the default
 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames.
 """
@@ -49,6 +53,10 @@ REGIMES = {
              "camera": {"model_time_per_second": 150.0}, "structure": {"self_alignment_length_cm": 1.0}},
     "rotation": {"dynamics": {"Pi_over_omega1_sq": 100.0, "D": 1e-2},
                  "camera": {"model_time_per_second": 90.0}, "structure": {"self_alignment_length_cm": 0.12}},
+    # the same rotation at quality 95 (crf 18, x264's "visually lossless"; the others 81, crf 23)
+    "rotation_q95": {"dynamics": {"Pi_over_omega1_sq": 100.0, "D": 1e-2},
+                      "camera": {"model_time_per_second": 90.0, "quality": 95},
+                      "structure": {"self_alignment_length_cm": 0.12}},
 }
 #: Fits of each video, and the options that make each.
 FITS = {"camera": {}, "naive": {"noise_correction": "off", "exposure": 0.0}, "truth": {}}
@@ -100,7 +108,8 @@ def one_seed(job) -> list[dict]:
             result = fit_tracks(truth if name == "truth" else tracks, budget=budget, seed=seed, **options)
             row = {"regime": regime, "exposure": exposure, "seed": seed, "frames": frames, "budget": budget,
                    "fit": name, "Pi_true": truth_pi, "D_true": truth_d, "fit_cpu_s": time.process_time() - t0,
-                   "method": result.indirect.interval_method, **track}
+                   "method": result.indirect.interval_method,
+                   "gof_flagged": not result.indirect.goodness_of_fit.get("model_describes_data", True), **track}
             for q in ("Pi", "D"):
                 est = getattr(result, q)
                 row[q] = est.value if est else np.nan
@@ -125,7 +134,8 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
     pooled = rows.assign(exposure="all")
     for (regime, exposure, fit), g in pd.concat([rows.astype({"exposure": object}), pooled]).groupby(
             ["regime", "exposure", "fit"], sort=False):
-        rec = {"regime": regime, "exposure": exposure, "fit": fit, "n": len(g)}
+        rec = {"regime": regime, "exposure": exposure, "fit": fit, "n": len(g),
+               "gof_flagged": float(g["gof_flagged"].mean())}
         for q in ("Pi", "D"):
             truth = g[f"{q}_true"]
             rec[f"median_abs_err_{q}"] = float(np.nanmedian(np.abs(g[q] / truth - 1)))
@@ -146,8 +156,8 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
 def _figure(summary: pd.DataFrame, path: Path) -> None:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 7), layout="constrained")
-    axes = fig.subplots(2, 2)
+    fig = Figure(figsize=(11, 3.5 * len(REGIMES)), layout="constrained")
+    axes = fig.subplots(len(REGIMES), 2)
     colours = {"camera": "#1b9e77", "naive": "#d95f02", "truth": "#7570b3"}
     per = summary[summary.exposure != "all"]
     for col, q in enumerate(("Pi", "D")):
