@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -309,3 +310,31 @@ def test_fit_on_tracked_video_with_full_exposure_motion_blur():
     for name in ("camera", "truth"):
         assert all(abs(r["Pi"] / r["Pi_true"] - 1) < 0.12 for r in by_fit[name]), [r["Pi"] for r in by_fit[name]]
     assert all(r["track_found"] > 0.99 for r in rows)
+
+
+@pytest.mark.slow
+def test_fast_turns_under_motion_blur_keep_their_heads():
+    """bench_fit_video's collective rotation (turns of ~36 degrees per frame) filmed at exposure 0.5:
+    the bodies are blurred by the turn during the shutter, and the head/tail chain, which predicts each
+    turn from the ring's motion, flips under 0.15 % of the rows (0.23 % when the turns were centred on 0)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_fit_video import scene_of
+
+    from hexbug_tracking.io.tracks import read_tracks
+    from hexbug_tracking.track import track_video
+    from modelfit.scenes.recording import make_scene
+    from modelfit.scenes.scene import parse_scene
+
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = make_scene(parse_scene(scene_of("rotation", 0.5, 100, 1500), source="test"), tmp, progress=False)
+        with warnings.catch_warnings():  # a node or two may be warned of as uncertain, rightly
+            warnings.simplefilter("ignore", UserWarning)
+            tracks = track_video(paths["video"], width=2, length=12, exposure=0.5, progress=False)
+        truth = read_tracks(paths["truth"])
+    th, th_true = tracks_to_arrays(tracks).theta, tracks_to_arrays(truth).theta
+    turn = np.abs(np.angle(np.exp(1j * np.diff(th_true, axis=0))))
+    assert np.degrees(np.median(turn)) > 30  # the hard case: fast turns, each blurred over half of it
+    assert tracks.attrs["metadata"].camera.exposure == 0.5
+    err = np.abs(np.angle(np.exp(1j * (th - th_true))))
+    assert np.mean(err > np.pi / 2) < 0.0015
+    assert np.degrees(np.sqrt(np.mean(err[err < np.pi / 2] ** 2))) > 2.0  # the blur's axis error is there
