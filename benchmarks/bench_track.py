@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -73,14 +74,20 @@ def _errors(x, y, th, pos, theta, axial=False):
             float(ok.mean()))
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process so far, every thread (FFmpeg's decoding threads included)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
 def decode_fps(path, repeats=REPEATS, threads=None):
     """Frames per second of ``cv2.VideoCapture.read`` alone (best of ``repeats``), with OpenCV's default
-    FFmpeg threads (one per core) or ``threads``; and the frame count."""
-    best = 0.0
+    FFmpeg threads (one per core) or ``threads``; the frame count; CPU ms per frame of that run."""
+    best, cpu = 0.0, np.nan
     for _ in range(repeats):
         params = [] if threads is None else [cv2.CAP_PROP_N_THREADS, threads]
         cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, params)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         n = 0
         while True:
             ok, _ = cap.read()
@@ -88,8 +95,33 @@ def decode_fps(path, repeats=REPEATS, threads=None):
                 break
             n += 1
         cap.release()
-        best = max(best, n / (time.perf_counter() - t0))
-    return best, n
+        fps = n / (time.perf_counter() - t0)
+        if fps > best:
+            best, cpu = fps, 1e3 * (_cpu_s() - c0) / max(n, 1)
+    return best, n, cpu
+
+
+def pyav_decode_fps(path, threads, repeats=REPEATS):
+    """Frames per second and CPU ms per frame (best of ``repeats``) of PyAV decoding to planes alone, as
+    the tracker's reader does (``thread_type = "AUTO"``, ``threads`` FFmpeg threads; 1: no threading)."""
+    import av
+
+    best, cpu = 0.0, np.nan
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), _cpu_s()
+        n = 0
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            if threads > 1:
+                stream.thread_type = "AUTO"
+            stream.codec_context.thread_count = threads
+            for frame in container.decode(stream):
+                [np.frombuffer(plane, np.uint8) for plane in frame.planes[:3]]
+                n += 1
+        fps = n / (time.perf_counter() - t0)
+        if fps > best:
+            best, cpu = fps, 1e3 * (_cpu_s() - c0) / max(n, 1)
+    return best, cpu
 
 
 def hexbug_run(path, n, **kw):
@@ -101,17 +133,18 @@ def hexbug_run(path, n, **kw):
         t0 = time.perf_counter()
         track_video(path, width=2, length=12, last=0, progress=False, **kw)
         t_init = min(t_init, time.perf_counter() - t0)
-    t_all = np.inf
+    t_all, cpu = np.inf, np.nan
     fps_dec = 0.0
     for _ in range(REPEATS):  # decode alone right before each run: both see the same machine load
         fps_dec = max(fps_dec, decode_fps(path, repeats=1)[0])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         table = track_video(path, width=2, length=12, progress=False, **kw)
-        t_all = min(t_all, time.perf_counter() - t0)
+        if time.perf_counter() - t0 < t_all:
+            t_all, cpu = time.perf_counter() - t0, _cpu_s() - c0
     t = table.sort_values(["frame", "node"])
     shape = (n, 24)
     return (t_all, t_init, t["x"].to_numpy().reshape(shape), t["y"].to_numpy().reshape(shape),
-            t["theta"].to_numpy().reshape(shape), fps_dec)
+            t["theta"].to_numpy().reshape(shape), fps_dec, 1e3 * cpu / n)
 
 
 def ring_filter(r_in, r_out):
@@ -265,26 +298,34 @@ def main(quick: bool = False, outdir=None) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         path, codec, pos, theta = _video(n_frames, tmp)
         rows = []
-        fps_dec, n = decode_fps(path)
-        t_all, t_init, x, y, th, fps_dec_inter = hexbug_run(path, n)
+        fps_dec, n, cpu_dec = decode_fps(path)
+        t_all, t_init, x, y, th, fps_dec_inter, cpu_hexbug = hexbug_run(path, n)
         fps_dec = max(fps_dec, fps_dec_inter)
         rows.append({"pipeline": "decode", "codec": codec, "frames": n, "fps": fps_dec, "fps_steady": fps_dec,
                      "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
-                     "load_avg_1min": os.getloadavg()[0]})
+                     "cpu_ms_per_frame": cpu_dec, "load_avg_1min": os.getloadavg()[0]})
         print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
         # the tracker's reader asks FFmpeg for more threads than OpenCV's default: decoding alone with
         # that setting, for an honest second ratio
-        fps_dec_t = decode_fps(path, threads=DECODE_THREADS)[0]
+        fps_dec_t, _, cpu_dec_t = decode_fps(path, threads=DECODE_THREADS)
         rows.append({"pipeline": f"decode_{DECODE_THREADS}_threads", "codec": codec, "frames": n, "fps": fps_dec_t,
                      "fps_steady": fps_dec_t, "rmse_px": np.nan, "theta_rmse_deg": np.nan,
-                     "theta_axial_rmse_deg": np.nan, "found": np.nan, "load_avg_1min": os.getloadavg()[0]})
+                     "theta_axial_rmse_deg": np.nan, "found": np.nan, "cpu_ms_per_frame": cpu_dec_t,
+                     "load_avg_1min": os.getloadavg()[0]})
         print(f"decode with the tracker's {DECODE_THREADS} FFmpeg threads: {fps_dec_t:.1f} frames/s", flush=True)
+        # the floor under the tracker: PyAV decoding to planes alone, threaded as its reader does and on one thread
+        for name, threads in (("decode_pyav", DECODE_THREADS), ("decode_pyav_1_thread", 1)):
+            fps_av, cpu_av = pyav_decode_fps(path, threads)
+            rows.append({"pipeline": name, "codec": codec, "frames": n, "fps": fps_av, "fps_steady": fps_av,
+                         "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan,
+                         "found": np.nan, "cpu_ms_per_frame": cpu_av, "load_avg_1min": os.getloadavg()[0]})
+            print(f"{name}: {fps_av:.1f} frames/s, {cpu_av:.2f} ms CPU per frame", flush=True)
         rmse, th_rmse, found = _errors(x, y, th, pos, theta)
         th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
         steady = (n - 1) / max(t_all - t_init, 1e-9)
         rows.append({"pipeline": "hexbug", "codec": codec, "frames": n, "fps": n / t_all, "fps_steady": steady,
                      "rmse_px": rmse, "theta_rmse_deg": th_rmse, "theta_axial_rmse_deg": th_ax, "found": found,
-                     "load_avg_1min": os.getloadavg()[0]})
+                     "cpu_ms_per_frame": cpu_hexbug, "load_avg_1min": os.getloadavg()[0]})
         print(f"hexbug track: {n / t_all:.1f} frames/s overall, {steady:.1f} steady ({steady / fps_dec:.2f} x decode); "
               f"rmse {rmse:.4f} px, theta {th_rmse:.3f} deg", flush=True)
         from hexbug_tracking.detect.first_frame import find_rings

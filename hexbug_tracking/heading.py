@@ -234,12 +234,11 @@ def _turn_model(axis, side, positions, spread):
     ok = np.isfinite(turn) & np.isfinite(x)
     if ok.sum() < 20 or not np.any(x[ok] != 0):
         return None
-    keep = ok.copy()
-    for _ in range(2):
-        gain = np.sum(turn[keep] * x[keep]) / np.sum(x[keep] ** 2)
-        resid = np.where(ok, turn - gain * x, np.nan)
-        scale = 1.4826 * np.nanmedian(np.abs(resid))
-        keep = ok & (np.abs(resid) <= 3 * scale)
+    gain = np.sum(turn[ok] * x[ok]) / np.sum(x[ok] ** 2)
+    resid = np.where(ok, turn - gain * x, np.nan)
+    keep = ok & (np.abs(resid) <= 3 * 1.4826 * np.nanmedian(np.abs(resid)))
+    gain = np.sum(turn[keep] * x[keep]) / np.sum(x[keep] ** 2)
+    resid = np.where(ok, turn - gain * x, np.nan)
     narrow = np.array([1.4826 * np.median(np.abs(c[np.isfinite(c)])) if np.isfinite(c).any() else np.nan
                        for c in resid.T])
     narrow = np.clip(np.nan_to_num(narrow, nan=1.0), 1e-3, 1.0)

@@ -326,6 +326,9 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
             pipes.loc["hexbug", "fps"] / dec)
         head["tracker pipeline (decoding included): steady fps / decode-only fps"] = float(
             pipes.loc["hexbug", "fps_steady"] / dec)
+        if "cpu_ms_per_frame" in pipes.columns:
+            head["tracker pipeline: CPU ms per frame / decode-only CPU ms per frame"] = float(
+                pipes.loc["hexbug", "cpu_ms_per_frame"] / pipes.loc["decode", "cpu_ms_per_frame"])
         head["tracker pipeline: position RMSE (px)"] = float(pipes.loc["hexbug", "rmse_px"])
         head["tracker pipeline: polarity RMSE (deg)"] = float(pipes.loc["hexbug", "theta_rmse_deg"])
     if "trackpy" in pipes.index:
@@ -345,8 +348,12 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
             "tracking of frames already decoded, so their ratio is tracking-only speed over decoding speed). "
             "`decode` uses OpenCV's default FFmpeg threads (one per core), the issue's baseline; the tracker's "
             "reader asks for two more, and `decode_<n>_threads` is decoding alone with that setting. `fps` "
-            "includes opening the file and the first frame's ring search, `fps_steady` leaves them out."
-            + spread,
+            "includes opening the file and the first frame's ring search, `fps_steady` leaves them out. "
+            "`decode_pyav` is PyAV decoding to planes alone, threaded as the tracker's reader does "
+            "(`decode_pyav_1_thread`: one thread, the least CPU per frame), the floor under the tracker; "
+            "`cpu_ms_per_frame` is the process's CPU time (all threads) per frame: with both cores busy in "
+            "both pipelines, the tracker reaches the decode-only rate only if its CPU per frame is no more "
+            "than OpenCV's decoding's." + spread,
             "", f"Default on the front: position {'yes' if on[0] else 'no'}, polarity {'yes' if on[1] else 'no'}.",
             "", f"![tracker Pareto](report/{figs[0]})", "", "Whole pipelines:", "", markdown_table(sp), "",
             "Knobs:", "", markdown_table(kn)]
