@@ -17,16 +17,16 @@ Frames of 640 x 368 pixels at 5 px/cm (rings of 14 px outer radius, inside the t
 (Pi / omega_1^2 = 4.17, D = 1e-2), and ``rotation``, the collective rotation far above threshold
 (Pi / omega_1^2 = 100, D = 1e-2), filmed so that the polarities turn about a tenth of a turn between
 frames; and ``rotation_q95``, the same encoded at quality 95 (x264 crf 18, "visually lossless") instead of
-81 (crf 23, x264's default): in the rotation the errors of the codec's inter-frame prediction, which lag
-the fast turns, are what biases the fit (one seed at exposure 0: Pi +3.3 % at quality 81, +1.8 % at 95,
-+0.3 % lossless, the truth table's -0.3 %).
-Exposures 0, 0.5 and 1.0 of the frame interval.
+81 (crf 23, x264's default): in the rotation the errors of the codec's inter-frame prediction, which
+correlate with the fast turns, are what biases the fit (one seed at exposure 0: Pi +3.3 % at quality
+81, +1.8 % at 95, +0.3 % lossless, the truth table's -0.3 %). Exposures 0, 0.5 and 1.0 of the frame
+interval.
 
 Writes ``fit_video.csv`` (one row per seed and fit), ``fit_video_summary.csv`` (per regime, exposure
 and fit: the median |relative error| of Pi and D, the coverage of the 95 % intervals with its
-Clopper-Pearson 95 % band, the fraction of fits the goodness-of-fit check flags) and ``fit_video.png`` into ``outdir``. ``--full`` runs 34 seeds per
-(regime, exposure), i.e. 102 fits per regime, of 3000 frames each (a CPU-hour or two); the default
-4 seeds of 1500 frames; ``--quick`` one seed of 600 frames.
+Clopper-Pearson 95 % band, the fraction of fits the goodness-of-fit check flags) and ``fit_video.png``
+into ``outdir``. ``--full`` runs 34 seeds per (regime, exposure), i.e. 102 fits per regime, of 3000
+frames each (a CPU-hour or two); the default 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames.
 """
 
 from __future__ import annotations

@@ -116,7 +116,7 @@ def pyav_decode_fps(path, threads, repeats=REPEATS):
                 stream.thread_type = "AUTO"
             stream.codec_context.thread_count = threads
             for frame in container.decode(stream):
-                [np.frombuffer(plane, np.uint8) for plane in frame.planes[:3]]
+                [np.frombuffer(plane, np.uint8) for plane in frame.planes[:3]]  # the arrays the reader makes
                 n += 1
         fps = n / (time.perf_counter() - t0)
         if fps > best:

@@ -644,7 +644,8 @@ def _fit_video_section(d: Path, figdir: Path, stamp: str, quick: bool):
                 getattr(r, f"median_abs_err_{q}"))
     text = ["Camera-like scenes (H.264, optical blur, sensor noise, motion blur over exposures 0, 0.5 and 1 of "
             "the frame interval) of the noise-induced oscillation and of the collective rotation far above "
-            "threshold (H.264 quality 81, crf 23; `rotation_q95` the same rotation at quality 95, crf 18), rendered, tracked with `hexbug track` and fitted (see `bench_fit_video.py`): `camera` is "
+            "threshold (H.264 quality 81, crf 23; `rotation_q95` the same rotation at quality 95, crf 18), "
+            "rendered, tracked with `hexbug track` and fitted (see `bench_fit_video.py`): `camera` is "
             "`hexbug fit` as it is, `naive` the fit without the exposure model (`--noise-correction off --exposure "
             "0`), `truth` the same seeds' exact truth tables. Per setting: the median |relative error|, the "
             "coverage of the 95 % intervals with its Clopper-Pearson band, the error relative to the truth "
