@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import resource
 import sys
 import tempfile
 import time
@@ -74,12 +73,6 @@ def _errors(x, y, th, pos, theta, axial=False):
             float(ok.mean()))
 
 
-def _cpu_s() -> float:
-    """CPU seconds of this process so far, every thread (FFmpeg's decoding threads included)."""
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
-
-
 def decode_fps(path, repeats=REPEATS, threads=None):
     """Frames per second of ``cv2.VideoCapture.read`` alone (best of ``repeats``), with OpenCV's default
     FFmpeg threads (one per core) or ``threads``; the frame count; CPU ms per frame of that run."""
@@ -87,7 +80,7 @@ def decode_fps(path, repeats=REPEATS, threads=None):
     for _ in range(repeats):
         params = [] if threads is None else [cv2.CAP_PROP_N_THREADS, threads]
         cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, params)
-        t0, c0 = time.perf_counter(), _cpu_s()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = 0
         while True:
             ok, _ = cap.read()
@@ -97,7 +90,7 @@ def decode_fps(path, repeats=REPEATS, threads=None):
         cap.release()
         fps = n / (time.perf_counter() - t0)
         if fps > best:
-            best, cpu = fps, 1e3 * (_cpu_s() - c0) / max(n, 1)
+            best, cpu = fps, 1e3 * (time.process_time() - c0) / max(n, 1)
     return best, n, cpu
 
 
@@ -108,7 +101,7 @@ def pyav_decode_fps(path, threads, repeats=REPEATS):
 
     best, cpu = 0.0, np.nan
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), _cpu_s()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = 0
         with av.open(str(path)) as container:
             stream = container.streams.video[0]
@@ -120,7 +113,7 @@ def pyav_decode_fps(path, threads, repeats=REPEATS):
                 n += 1
         fps = n / (time.perf_counter() - t0)
         if fps > best:
-            best, cpu = fps, 1e3 * (_cpu_s() - c0) / max(n, 1)
+            best, cpu = fps, 1e3 * (time.process_time() - c0) / max(n, 1)
     return best, cpu
 
 
@@ -137,10 +130,10 @@ def hexbug_run(path, n, **kw):
     fps_dec = 0.0
     for _ in range(REPEATS):  # decode alone right before each run: both see the same machine load
         fps_dec = max(fps_dec, decode_fps(path, repeats=1)[0])
-        t0, c0 = time.perf_counter(), _cpu_s()
+        t0, c0 = time.perf_counter(), time.process_time()
         table = track_video(path, width=2, length=12, progress=False, **kw)
         if time.perf_counter() - t0 < t_all:
-            t_all, cpu = time.perf_counter() - t0, _cpu_s() - c0
+            t_all, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = table.sort_values(["frame", "node"])
     shape = (n, 24)
     return (t_all, t_init, t["x"].to_numpy().reshape(shape), t["y"].to_numpy().reshape(shape),

@@ -232,11 +232,9 @@ def test_exposure_options_are_checked_once_and_stored(tmp_path):
         "exposure"] == 0.5
 
 
-def test_the_codecs_lag_of_tracked_angles_does_not_bias_d():
-    """H.264's inter-frame prediction makes tracked angles lag the truth and their errors correlate over
-    several frames (bench_fit_video's camera scene, exposure 0): the increments shrink by ~5 %, which a
-    lag-1 noise correction leaves as a -3 % bias of D; the long-run variance of the residuals (lags up
-    to ANGLE_LAGS) is unbiased for any such stationary error, and its interval covers the truth."""
+def _tracked_scene(regime, exposure, seed, frames):
+    """One of bench_fit_video's camera scenes rendered and tracked with ``hexbug track``: (tracks, truth).
+    A node or two may be warned of as uncertain head/tail, rightly; the warning is not the test's."""
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     from bench_fit_video import scene_of
 
@@ -245,11 +243,22 @@ def test_the_codecs_lag_of_tracked_angles_does_not_bias_d():
     from modelfit.scenes.recording import make_scene
     from modelfit.scenes.scene import parse_scene
 
+    with tempfile.TemporaryDirectory() as tmp:
+        scene = parse_scene(scene_of(regime, exposure, seed, frames), source="test")
+        paths = make_scene(scene, tmp, progress=False)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            tracks = track_video(paths["video"], width=2, length=12, exposure=exposure, progress=False)
+        return tracks, read_tracks(paths["truth"])
+
+
+def test_the_codecs_lag_of_tracked_angles_does_not_bias_d():
+    """H.264's inter-frame prediction makes tracked angles lag the truth and their errors correlate over
+    several frames (bench_fit_video's camera scene, exposure 0): the increments shrink by ~5 %, which a
+    lag-1 noise correction leaves as a -3 % bias of D; the long-run variance of the residuals (lags up
+    to ANGLE_LAGS) is unbiased for any such stationary error, and its interval covers the truth."""
     for seed in (0, 1):
-        with tempfile.TemporaryDirectory() as tmp:
-            paths = make_scene(parse_scene(scene_of("nica", 0.0, seed, 1500), source="test"), tmp, progress=False)
-            tracks = track_video(paths["video"], width=2, length=12, exposure=0.0, progress=False)
-            truth = read_tracks(paths["truth"])
+        tracks, truth = _tracked_scene("nica", 0.0, seed, 1500)
         th, th_true = tracks_to_arrays(tracks).theta, tracks_to_arrays(truth).theta
         inc, inc_true = (np.angle(np.exp(1j * np.diff(a, axis=0))) for a in (th, th_true))
         assert np.sum(inc * inc_true) / np.sum(inc_true ** 2) < 0.97     # the hard case: the codec's lag
@@ -317,20 +326,7 @@ def test_fast_turns_under_motion_blur_keep_their_heads():
     """bench_fit_video's collective rotation (turns of ~36 degrees per frame) filmed at exposure 0.5:
     the bodies are blurred by the turn during the shutter, and the head/tail chain, which predicts each
     turn from the ring's motion, flips under 0.15 % of the rows (0.23 % when the turns were centred on 0)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_fit_video import scene_of
-
-    from hexbug_tracking.io.tracks import read_tracks
-    from hexbug_tracking.track import track_video
-    from modelfit.scenes.recording import make_scene
-    from modelfit.scenes.scene import parse_scene
-
-    with tempfile.TemporaryDirectory() as tmp:
-        paths = make_scene(parse_scene(scene_of("rotation", 0.5, 100, 1500), source="test"), tmp, progress=False)
-        with warnings.catch_warnings():  # a node or two may be warned of as uncertain, rightly
-            warnings.simplefilter("ignore", UserWarning)
-            tracks = track_video(paths["video"], width=2, length=12, exposure=0.5, progress=False)
-        truth = read_tracks(paths["truth"])
+    tracks, truth = _tracked_scene("rotation", 0.5, 100, 1500)
     th, th_true = tracks_to_arrays(tracks).theta, tracks_to_arrays(truth).theta
     turn = np.abs(np.angle(np.exp(1j * np.diff(th_true, axis=0))))
     assert np.degrees(np.median(turn)) > 30  # the hard case: fast turns, each blurred over half of it
