@@ -38,7 +38,12 @@ confidence is low, and says so, rather than guessed.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
+
+from .engine import resolve_engine
 
 __all__ = ["resolve_headings", "HeadingResult", "CONFIDENCE_WINDOW", "LOW_CONFIDENCE", "MARKER_SEEN_FRACTION"]
 
@@ -148,19 +153,25 @@ def _turn_spread(axis):
     return np.clip(med / 0.6745, 1e-3, 1.0)
 
 
-def _decode(axis, llr, spread, sigma_axis, drive=None):
+def _decode(axis, llr, spread, sigma_axis, drive=None, engine="auto"):
     """Forward-backward over frames of the two-state chain; returns side (+1/-1) and posterior (T, N).
 
     State 0 is the head at the ``+axis`` end, state 1 at the other. From one seen frame to the next
     the heading turns by a wrapped normal angle of spread ``spread`` (N,) or (T, N) (per node, or per
     node and frame), centred on 0, or with ``drive`` (T, N) on the turn the motion predicts
     (:func:`_turn_model`): ``drive[k]`` when the head was at ``+axis`` on frame ``k - 1``,
-    ``-drive[k]`` when it was at the other end.
+    ``-drive[k]`` when it was at the other end. ``engine="numba"`` (the default) runs the compiled
+    kernel :func:`_decode_kernel`, node by node; ``"numpy"`` this plain reference, frame by frame
+    over all nodes (same values).
     """
     t, n = axis.shape
-    seen = np.isfinite(axis)
     spread = np.broadcast_to(spread, (t, n))
     drive = np.zeros((t, n)) if drive is None else np.nan_to_num(drive)
+    if resolve_engine(engine) == "numba":
+        return _decode_kernel(np.ascontiguousarray(axis, np.float64), np.ascontiguousarray(llr, np.float64),
+                              np.ascontiguousarray(spread, np.float64), np.ascontiguousarray(sigma_axis, np.float64),
+                              np.ascontiguousarray(drive, np.float64), TURN_FLOOR)
+    seen = np.isfinite(axis)
     log_fwd = np.zeros((t, n, 2))
     prev_axis = np.full(n, np.nan)
     prev_sig = np.zeros(n)
@@ -210,6 +221,77 @@ def _decode(axis, llr, spread, sigma_axis, drive=None):
         next_trans = np.where(ok[:, None, None], trans[k], next_trans)
         next_emit = np.where(ok[:, None], emit[k], next_emit)
         have_next |= ok
+    return side, post
+
+
+@numba.njit(cache=True, nogil=True)
+def _logaddexp(a, b):
+    m = max(a, b)
+    return m + math.log1p(math.exp(-abs(a - b)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _wrap(x):
+    return math.atan2(math.sin(x), math.cos(x))
+
+
+@numba.njit(cache=True, nogil=True)
+def _decode_kernel(axis, llr, spread, sigma_axis, drive, floor):
+    """:func:`_decode` compiled: each node's chain forward then backward over its seen frames."""
+    t, n = axis.shape
+    side = np.zeros((t, n))
+    post = np.full((t, n), np.nan)
+    fwd = np.empty((t, 2))
+    trans = np.zeros((t, 2, 2))
+    for i in range(n):
+        s0 = s1 = -math.log(2.0)
+        prev_axis, prev_sig, gap = np.nan, 0.0, 0
+        for k in range(t):
+            if not math.isfinite(axis[k, i]):
+                gap += 1
+                fwd[k, 0], fwd[k, 1] = s0, s1
+                continue
+            sig = sigma_axis[k, i] if math.isfinite(sigma_axis[k, i]) else 0.0
+            if math.isfinite(prev_axis):
+                d = _wrap(axis[k, i] - prev_axis)
+                var = spread[k, i] ** 2 * (gap + 1) + prev_sig ** 2 + sig ** 2
+                mean = drive[k, i] if gap == 0 else 0.0
+                for j in range(2):
+                    sign = 1.0 if j == 0 else -1.0
+                    stay = math.exp(-_wrap(d - sign * mean) ** 2 / (2 * var))
+                    switch = math.exp(-_wrap(d + math.pi - sign * mean) ** 2 / (2 * var))
+                    ratio = stay / (stay + switch) if stay + switch > 0 else 0.5
+                    p_stay = (1 - 2 * floor) * ratio + floor
+                    trans[k, j, j], trans[k, j, 1 - j] = math.log(p_stay), math.log1p(-p_stay)
+            else:
+                for j in range(2):
+                    trans[k, j, 0] = trans[k, j, 1] = math.log(0.5)
+            n0 = _logaddexp(s0 + trans[k, 0, 0], s1 + trans[k, 1, 0]) + llr[k, i] / 2
+            n1 = _logaddexp(s0 + trans[k, 0, 1], s1 + trans[k, 1, 1]) - llr[k, i] / 2
+            norm = _logaddexp(n0, n1)
+            s0, s1 = n0 - norm, n1 - norm
+            fwd[k, 0], fwd[k, 1] = s0, s1
+            prev_axis, prev_sig, gap = axis[k, i], sig, 0
+        b0 = b1 = 0.0
+        have_next = False
+        nxt = -1
+        for k in range(t - 1, -1, -1):
+            if not math.isfinite(axis[k, i]):
+                continue
+            if have_next:
+                e0, e1 = llr[nxt, i] / 2, -llr[nxt, i] / 2
+                nb0 = _logaddexp(trans[nxt, 0, 0] + e0 + b0, trans[nxt, 0, 1] + e1 + b1)
+                nb1 = _logaddexp(trans[nxt, 1, 0] + e0 + b0, trans[nxt, 1, 1] + e1 + b1)
+                norm = _logaddexp(nb0, nb1)
+                b0, b1 = nb0 - norm, nb1 - norm
+            else:
+                b0 = b1 = -math.log(2.0)
+            diff = min(max((fwd[k, 1] + b1) - (fwd[k, 0] + b0), -700.0), 700.0)
+            p_plus = 1.0 / (1.0 + math.exp(diff))
+            post[k, i] = max(p_plus, 1 - p_plus)
+            side[k, i] = 1.0 if p_plus >= 0.5 else -1.0
+            have_next = True
+            nxt = k
     return side, post
 
 

@@ -420,9 +420,8 @@ def _learn_markers(tracker, learning, records, marker_bgr):
     centres = np.array([np.column_stack([records[r][col["x"]], records[r][col["y"]]]) for r, _ in learning])
     axes = np.array([records[r][col["phi"]] for r, _ in learning])
     planar = isinstance(learning[0][1], PlanarFrame)  # then markers are learned (and given) in Y, U, V
-    frames = [f.full() if planar else f for _, f in learning]
     colour = learning[0][1].colour(marker_bgr) if planar and marker_bgr is not None else marker_bgr
-    markers = learn_markers(frames, centres, tracker.radii, axes, colour=colour)
+    markers = learn_markers([f for _, f in learning], centres, tracker.radii, axes, colour=colour)
     weights = []
     for (r, frame), c in zip(learning, centres):
         res = measure_rings(frame, None, c, tracker.model, radii=tracker.radii, markers=markers,

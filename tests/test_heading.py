@@ -98,3 +98,25 @@ def test_fast_self_aligned_turns_follow_the_motion(monkeypatch):
     without = _flipped(resolve_headings(**rec).theta, heading).mean()
     assert without > 0.01  # turns centred on 0 cannot follow them
     assert with_drive < without / 5 and with_drive < 0.005, (with_drive, without)
+
+
+def test_compiled_chain_matches_the_numpy_reference():
+    """The forward-backward kernel gives the reference's sides and posteriors, with gaps, unknown axis
+    errors, per-frame spreads and a drive (NaN in places), and per-node spreads without a drive."""
+    from hexbug_tracking.heading import _decode
+
+    rng = np.random.default_rng(0)
+    t, n = 400, 7
+    axis = rng.uniform(-np.pi, np.pi, (t, n))
+    axis[rng.random((t, n)) < 0.1] = np.nan
+    axis[50:80, 2] = np.nan
+    llr = rng.normal(0, 2, (t, n))
+    spread = rng.uniform(0.05, 1, (t, n))
+    sigma = np.where(rng.random((t, n)) < 0.1, np.nan, rng.uniform(0, 0.1, (t, n)))
+    drive = np.where(rng.random((t, n)) < 0.1, np.nan, rng.normal(0, 0.5, (t, n)))
+    for args in ((spread, sigma, drive), (spread[0], sigma)):
+        side_ref, post_ref = _decode(axis, llr, *args, engine="numpy")
+        side, post = _decode(axis, llr, *args)
+        assert np.array_equal(side, side_ref) and np.count_nonzero(side == 0) == np.isnan(axis).sum()
+        np.testing.assert_allclose(post, post_ref, rtol=0, atol=1e-12)
+        assert 0.2 < np.mean(side == 1) < 0.8  # both sides occur: the comparison is not trivial

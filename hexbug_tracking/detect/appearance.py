@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ParameterError
+from ..io.video import PlanarFrame
 from .rings import BODY_LEVEL_QUANTILE, inner_disc
 
 __all__ = ["Markers", "learn_markers", "parse_color", "MARKER_MIN_PX"]
@@ -99,7 +100,7 @@ def _node_marker(frame, cx, cy, r_in, phi, colour=None):
 
     With ``colour`` (B, G, R) given, only the tolerance is worked out (and None returned when the
     colour cannot be told from the floor and the body)."""
-    disc = inner_disc(frame, frame[:, :, 1], cx, cy, r_in)
+    disc = inner_disc(frame, frame.y if isinstance(frame, PlanarFrame) else frame[:, :, 1], cx, cy, r_in)
     if disc is None or not np.isfinite(phi):
         return None
     b, pix = disc["distance"], disc["colour"]
@@ -133,8 +134,10 @@ def learn_markers(frames, centres, radii, axes, *, colour=None) -> Markers:
 
     Parameters
     ----------
-    frames : sequence of (H, W, 3) uint8 BGR arrays
-        The first frames of the recording (a few, spread over a second or so).
+    frames : sequence of (H, W, 3) uint8 BGR arrays or PlanarFrames
+        The first frames of the recording (a few, spread over a second or so); the colours (and
+        ``colour``) are then B, G, R, or Y, U, V of a
+        :class:`~hexbug_tracking.io.video.PlanarFrame`.
     centres : (F, N, 2) float array, pixels
         Ring centres on each frame (NaN where not measured).
     radii : (N, 2) float array, pixels
@@ -168,7 +171,7 @@ def learn_markers(frames, centres, radii, axes, *, colour=None) -> Markers:
     axes = np.asarray(axes, float)
     n = centres.shape[1]
     markers = Markers.none(n)
-    if not all(np.ndim(f) == 3 for f in frames):
+    if not all(isinstance(f, PlanarFrame) or np.ndim(f) == 3 for f in frames):
         return markers
     for i in range(n):
         found = [_node_marker(f, *centres[k, i], radii[i, 0], axes[k, i], colour)

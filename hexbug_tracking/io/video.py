@@ -54,8 +54,8 @@ class PlanarFrame:
     --------
     >>> f = PlanarFrame(np.full((4, 6), 81, np.uint8), np.full((2, 3), 90, np.uint8),
     ...                 np.full((2, 3), 240, np.uint8))
-    >>> f.shape, f.to_bgr()[0, 0].tolist(), f.full()[3, 5].tolist()
-    ((4, 6), [0, 0, 254], [81, 90, 240])
+    >>> f.shape, f.to_bgr()[0, 0].tolist()
+    ((4, 6), [0, 0, 254])
     """
 
     def __init__(self, y, u, v, *, limited: bool = True):
@@ -79,13 +79,6 @@ class PlanarFrame:
         if self.limited:
             return 16 + y * 219 / 255, 128 + u * 224 / 255, 128 + v * 224 / 255
         return y, 128 + u, 128 + v
-
-    def full(self) -> np.ndarray:
-        """(H, W, 3) uint8 of (Y, U, V) at every pixel, each chroma sample repeated over its 2 x 2 pixels
-        (the values the ring kernel reads)."""
-        h, w = self.y.shape
-        up = [np.repeat(np.repeat(c, 2, axis=0), 2, axis=1)[:h, :w] for c in (self.u, self.v)]
-        return np.dstack([self.y] + up)
 
 
 class TruncatedVideoError(VideoError):
