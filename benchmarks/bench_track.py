@@ -95,25 +95,19 @@ def decode_fps(path, repeats=REPEATS, threads=None):
 
 
 def pyav_decode_fps(path, threads, repeats=REPEATS):
-    """Frames per second and CPU ms per frame (best of ``repeats``) of PyAV decoding to planes alone, as
-    the tracker's reader does (``thread_type = "AUTO"``, ``threads`` FFmpeg threads; 1: no threading)."""
-    import av
+    """Frames per second and CPU ms per frame (best of ``repeats``) of the tracker's reader decoding to
+    planes alone (:meth:`~hexbug_tracking.io.video.VideoFile.planes` with ``threads`` FFmpeg threads;
+    1: no threading), the file opened before the clock starts."""
+    from hexbug_tracking.io.video import VideoFile
 
     best, cpu = 0.0, np.nan
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        n = 0
-        with av.open(str(path)) as container:
-            stream = container.streams.video[0]
-            if threads > 1:
-                stream.thread_type = "AUTO"
-            stream.codec_context.thread_count = threads
-            for frame in container.decode(stream):
-                [np.frombuffer(plane, np.uint8) for plane in frame.planes[:3]]  # the arrays the reader makes
-                n += 1
-        fps = n / (time.perf_counter() - t0)
-        if fps > best:
-            best, cpu = fps, 1e3 * (time.process_time() - c0) / max(n, 1)
+        with VideoFile(path) as video:
+            t0, c0 = time.perf_counter(), time.process_time()
+            n = sum(1 for _ in video.planes(threads=threads))
+            fps = n / (time.perf_counter() - t0)
+            if fps > best:
+                best, cpu = fps, 1e3 * (time.process_time() - c0) / max(n, 1)
     return best, cpu
 
 

@@ -249,11 +249,12 @@ class VideoFile(FrameSource):
         for i in range(int(first), last + 1):
             yield i, self.get_frame(i)
 
-    def planes(self, first: int = 0, last: int | None = None):
+    def planes(self, first: int = 0, last: int | None = None, *, threads: int = DECODE_THREADS):
         """Yield ``(i, PlanarFrame)`` for ``first <= i <= last``, decoded by PyAV (FFmpeg) without
         conversion to BGR; frames counted from the first one decoded, time stamps kept.
 
-        A stream that is not 4:2:0 8-bit (yuv420p/yuvj420p) is converted to it by FFmpeg. Raises
+        ``threads`` FFmpeg decoding threads (frame and slice threading; 1: none). A stream that is not
+        4:2:0 8-bit (yuv420p/yuvj420p) is converted to it by FFmpeg. Raises
         :class:`TruncatedVideoError` where the stream stops before its announced frame count.
         """
         import av
@@ -263,8 +264,9 @@ class VideoFile(FrameSource):
         try:
             with av.open(self.path) as container:
                 stream = container.streams.video[0]
-                stream.thread_type = "AUTO"
-                stream.codec_context.thread_count = DECODE_THREADS
+                if threads > 1:
+                    stream.thread_type = "AUTO"
+                stream.codec_context.thread_count = int(threads)
                 t0 = None
                 for frame in container.decode(stream):
                     i += 1
