@@ -180,7 +180,10 @@ class VideoFile(FrameSource):
             raise VideoError(f"{path}: is a folder with no images ({', '.join(IMAGE_EXTENSIONS)})")
         if p.stat().st_size == 0:
             raise VideoError(f"{path}: empty file (zero frames)")
-        self._cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, DECODE_THREADS])
+        # probed on one thread (the tracker decodes with PyAV, :meth:`planes`: FFmpeg's frame threads
+        # would cost their start-up and shut-down for one frame); BGR reads beyond frame 0 reopen threaded
+        self._cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, 1])
+        self._threaded = False
         if not self._cap.isOpened():
             self._cap.release()
             raise VideoError(f"{path}: not a video FFmpeg can read (another file type, or an mp4 cut before its index); "
@@ -229,6 +232,10 @@ class VideoFile(FrameSource):
         self._check_index(i)
         if i == 0:
             return self._first.copy()
+        if not self._threaded:
+            self._cap.release()
+            self._cap = cv2.VideoCapture(self.path, cv2.CAP_FFMPEG, [cv2.CAP_PROP_N_THREADS, DECODE_THREADS])
+            self._threaded, self._next = True, 0
         self._seek(i)
         ok, frame = self._cap.read()
         if not ok or frame is None:
