@@ -26,7 +26,8 @@ Writes ``fit_video.csv`` (one row per seed and fit), ``fit_video_summary.csv`` (
 and fit: the median |relative error| of Pi and D, the coverage of the 95 % intervals with its
 Clopper-Pearson 95 % band, the fraction of fits the goodness-of-fit check flags) and ``fit_video.png``
 into ``outdir``. ``--full`` runs 34 seeds per (regime, exposure), i.e. 102 fits per regime, of 3000
-frames each (a CPU-hour or two); the default 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames.
+frames each (a CPU-hour or two); the default 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames;
+``--seeds N --regimes NAME ...`` another number of seeds of some regimes.
 """
 
 from __future__ import annotations
@@ -156,12 +157,13 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
 def _figure(summary: pd.DataFrame, path: Path) -> None:
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(11, 3.5 * len(REGIMES)), layout="constrained")
-    axes = fig.subplots(len(REGIMES), 2)
+    regimes = [r for r in REGIMES if (summary.regime == r).any()]
+    fig = Figure(figsize=(11, 3.5 * len(regimes)), layout="constrained")
+    axes = fig.subplots(len(regimes), 2, squeeze=False)
     colours = {"camera": "#1b9e77", "naive": "#d95f02", "truth": "#7570b3"}
     per = summary[summary.exposure != "all"]
     for col, q in enumerate(("Pi", "D")):
-        for row, regime in enumerate(REGIMES):
+        for row, regime in enumerate(regimes):
             ax = axes[row, col]
             g = per[per.regime == regime]
             for k, (fit, h) in enumerate(g.groupby("fit", sort=False)):
@@ -182,13 +184,16 @@ def _figure(summary: pd.DataFrame, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def main(quick: bool = False, outdir=None, full: bool = False) -> pd.DataFrame:
-    """Run the benchmark; return the summary table."""
+def main(quick: bool = False, outdir=None, full: bool = False, seeds: int | None = None,
+         regimes=None) -> pd.DataFrame:
+    """Run the benchmark; return the summary table. ``seeds`` per (regime, exposure) and ``regimes``
+    (names of :data:`REGIMES`) override the size's defaults (e.g. one regime's coverage band at the
+    default length)."""
     outdir = Path(outdir or Path(__file__).parent / "results")
     outdir.mkdir(parents=True, exist_ok=True)
-    seeds, frames, budget = (1, 600, 4) if quick else ((34, 3000, 16) if full else (4, 1500, 8))
-    jobs = [(regime, e, 100 * k + s, frames, budget) for regime in REGIMES for k, e in enumerate(EXPOSURES)
-            for s in range(seeds)]
+    n_seeds, frames, budget = (1, 600, 4) if quick else ((34, 3000, 16) if full else (4, 1500, 8))
+    jobs = [(regime, e, 100 * k + s, frames, budget) for regime in (regimes or REGIMES)
+            for k, e in enumerate(EXPOSURES) for s in range(seeds or n_seeds)]
     workers = 1 if quick else max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1)
     t0 = time.perf_counter()
     rows = []
@@ -219,6 +224,8 @@ if __name__ == "__main__":
     parser.add_argument("--quick", action="store_true")
     parser.add_argument("--full", action="store_true")
     parser.add_argument("--outdir", default=None)
+    parser.add_argument("--seeds", type=int, default=None, help="seeds per (regime, exposure)")
+    parser.add_argument("--regimes", nargs="+", choices=list(REGIMES), default=None)
     a = parser.parse_args()
-    main(a.quick, a.outdir, full=a.full)
+    main(a.quick, a.outdir, full=a.full, seeds=a.seeds, regimes=a.regimes)
     sys.exit(0)
