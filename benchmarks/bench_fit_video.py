@@ -26,7 +26,7 @@ Writes ``fit_video.csv`` (one row per seed and fit), ``fit_video_summary.csv`` (
 and fit: the median |relative error| of Pi and D, the coverage of the 95 % intervals with its
 Clopper-Pearson 95 % band, the fraction of fits the goodness-of-fit check flags) and ``fit_video.png``
 into ``outdir``. ``--full`` runs 34 seeds per (regime, exposure), i.e. 102 fits per regime, of 3000
-frames each (a CPU-hour or two); the default 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames;
+frames each, budget 16 (about 8 hours on 2 cores); the default 4 seeds of 1500 frames; ``--quick`` one seed of 600 frames;
 ``--seeds N --regimes NAME ...`` another number of seeds of some regimes.
 """
 
