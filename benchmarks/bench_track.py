@@ -288,24 +288,22 @@ def main(quick: bool = False, outdir=None) -> dict:
         fps_dec, n, cpu_dec = decode_fps(path)
         t_all, t_init, x, y, th, fps_dec_inter, cpu_hexbug = hexbug_run(path, n)
         fps_dec = max(fps_dec, fps_dec_inter)
-        rows.append({"pipeline": "decode", "codec": codec, "frames": n, "fps": fps_dec, "fps_steady": fps_dec,
-                     "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
-                     "cpu_ms_per_frame": cpu_dec, "load_avg_1min": os.getloadavg()[0]})
+        def decode_row(name, fps, cpu):  # a decoding-only pipeline: no accuracy columns
+            return {"pipeline": name, "codec": codec, "frames": n, "fps": fps, "fps_steady": fps, "rmse_px": np.nan,
+                    "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
+                    "cpu_ms_per_frame": cpu, "load_avg_1min": os.getloadavg()[0]}
+
+        rows.append(decode_row("decode", fps_dec, cpu_dec))
         print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
         # the tracker's reader asks FFmpeg for more threads than OpenCV's default: decoding alone with
         # that setting, for an honest second ratio
         fps_dec_t, _, cpu_dec_t = decode_fps(path, threads=DECODE_THREADS)
-        rows.append({"pipeline": f"decode_{DECODE_THREADS}_threads", "codec": codec, "frames": n, "fps": fps_dec_t,
-                     "fps_steady": fps_dec_t, "rmse_px": np.nan, "theta_rmse_deg": np.nan,
-                     "theta_axial_rmse_deg": np.nan, "found": np.nan, "cpu_ms_per_frame": cpu_dec_t,
-                     "load_avg_1min": os.getloadavg()[0]})
+        rows.append(decode_row(f"decode_{DECODE_THREADS}_threads", fps_dec_t, cpu_dec_t))
         print(f"decode with the tracker's {DECODE_THREADS} FFmpeg threads: {fps_dec_t:.1f} frames/s", flush=True)
         # the floor under the tracker: PyAV decoding to planes alone, threaded as its reader does and on one thread
         for name, threads in (("decode_pyav", DECODE_THREADS), ("decode_pyav_1_thread", 1)):
             fps_av, cpu_av = pyav_decode_fps(path, threads)
-            rows.append({"pipeline": name, "codec": codec, "frames": n, "fps": fps_av, "fps_steady": fps_av,
-                         "rmse_px": np.nan, "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan,
-                         "found": np.nan, "cpu_ms_per_frame": cpu_av, "load_avg_1min": os.getloadavg()[0]})
+            rows.append(decode_row(name, fps_av, cpu_av))
             print(f"{name}: {fps_av:.1f} frames/s, {cpu_av:.2f} ms CPU per frame", flush=True)
         rmse, th_rmse, found = _errors(x, y, th, pos, theta)
         th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
