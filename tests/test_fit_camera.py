@@ -122,7 +122,8 @@ def test_below_threshold_the_simulator_gives_a_finite_interval():
 
 def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
     """Far above threshold (Pi = 100 omega_1^2) filmed so that the polarities turn ~0.09 of a turn
-    between frames: the direct D is about twice the truth; the iterated correction removes it."""
+    between frames: the direct D is about twice the truth and v0 a few per cent high; the iterated
+    correction removes both (it moves the stiffness rate and the speed with Pi and D)."""
     pi, noise = 100 * 0.012713, 0.01
     table = simulated_tracks(pi, noise, frames=2000, save_every=250, seed=2, burn_frames=20)
     theta = table.pivot(index="frame", columns="node", values="theta").to_numpy()
@@ -130,10 +131,14 @@ def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
     assert turns > 0.08                                     # the hard case: fast rotation between frames
     result = fit_tracks(table, budget=12, seed=1)
     assert result.direct.D.value > 1.8 * noise              # ... and the direct estimate biased by it
+    assert result.direct.physical["v0"].value > 1.015 * pi  # (model units: v0 = Pi, kappa = 1)
     assert result.indirect.interval_method == ITERATED
     for est, truth in ((result.Pi, pi), (result.D, noise)):
         assert est.interval[0] <= truth <= est.interval[1], (est, truth)
         assert abs(est.value / truth - 1) < 0.1
+    nuisance = result.indirect.bias
+    assert nuisance["v0"]["value"] == pytest.approx(pi, rel=0.005)
+    assert nuisance["kappa"]["value"] == pytest.approx(1.0, rel=0.01)
 
 
 # ----------------------------------------------------------------------------- real clocks

@@ -60,11 +60,15 @@ ITERATE_BIAS = 0.05
 #: Most Newton rounds of the iterated bias correction (each of the whole budget), after the two of its
 #: finite-difference Jacobian...
 MAX_ITERATIONS = 5
-#: ... whose steps are this long in log Pi and log D.
+#: ... whose steps are this long in log Pi, log D and log kappa; Newton steps shorter than this (in log)
+#: leave the Jacobian as it is (Broyden's update from them would mostly fit Monte-Carlo noise).
 JACOBIAN_STEP = 0.1
+BROYDEN_STEP = 0.05
 #: The replicas reproduce the data's direct estimate when their mean log estimate is within its
 #: Monte-Carlo error or this fraction of one replica's spread of it (the interval's scale).
 ITERATE_TOLERANCE = 0.5
+#: Parameters of the direct fit besides Pi and D that the iterated correction moves too (:func:`_iterated`).
+NUISANCE = ("kappa", "v0")
 #: Values of Pi of the confidence belt, when the direct estimate does not resolve Pi.
 BELT_POINTS = 6
 #: What FIT.json's ``interval_method`` says, for each route.
@@ -124,7 +128,7 @@ def _observable_vector(stats: PolarityStatistics) -> dict:
 
 def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi: float, noise: float,
                   n_replicas: int, seed, network: SpringNetwork, engine: str = "auto", exact_reference: bool,
-                  burn_in: float | None = None):
+                  burn_in: float | None = None, kappa: float | None = None, v0: float | None = None):
     """Replicas that look like the recording: same dt, frames, nodes, units and noise.
 
     Parameters
@@ -150,6 +154,9 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
         Whether to give the replicas' exact reference positions (as the recording had).
     burn_in : float, optional
         Model time simulated and dropped before the first frame (default ``2 / omega_1^2``).
+    kappa, v0 : float, optional
+        The stiffness rate and self-propulsion speed simulated (the recording's units), instead of the
+        direct estimate's (the iterated correction moves them too).
 
     Returns
     -------
@@ -160,8 +167,8 @@ def simulate_like(arrays: TrackArrays, direct: DirectFit, *, spacing: float, pi:
     info : dict
         How they are simulated.
     """
-    kappa = direct.physical["kappa"].value
-    l_a = direct.physical["v0"].value / (kappa * pi)
+    kappa = direct.physical["kappa"].value if kappa is None else kappa
+    l_a = (direct.physical["v0"].value if v0 is None else v0) / (kappa * pi)
     noise_model = direct.noise
     exposure = noise_model.exposure
     dt_model = arrays.dt * kappa
@@ -238,19 +245,21 @@ def replica_batch(n_saved: int, n_nodes: int) -> int:
 
 
 def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: dict):
-    """Direct estimates (and the raw Pi, resolved or not) and observables of each replica (the very
-    code applied to the data)."""
-    pis, ds, raw, obs, mperp, mode_ms = [], [], [], [], [], []
+    """Direct estimates (and the raw Pi, resolved or not, and the :data:`NUISANCE` parameters) and
+    observables of each replica (the very code applied to the data)."""
+    pis, ds, raw, nuisance, obs, mperp, mode_ms = [], [], [], [], [], [], []
     for arrays in replicas:
         fit = fit_direct(arrays, network=network, modes=modes, **fit_options)
         pis.append(fit.Pi.value if fit.Pi else np.nan)
         ds.append(fit.D.value if fit.D else np.nan)
         raw.append(fit.diagnostics.get("raw", {}).get("Pi", np.nan))
+        nuisance.append([fit.physical[name].value if fit.physical[name] else np.nan for name in NUISANCE])
         st = polarity_statistics(arrays, modes=modes, increments=False)
         obs.append(_observable_vector(st))
         mperp.append(st.M_perp[st.kept])
         mode_ms.append(st.polarity_ms)
-    return np.array(pis, float), np.array(ds, float), np.array(raw, float), obs, mperp, mode_ms
+    return (np.array(pis, float), np.array(ds, float), np.array(raw, float), np.array(nuisance, float).reshape(-1, 2),
+            obs, mperp, mode_ms)
 
 
 def _ks(a, b) -> float:
@@ -412,17 +421,18 @@ def indirect_fit(arrays: TrackArrays, direct: DirectFit, *, network: SpringNetwo
 
 
 def _replica_run(arrays, direct, *, pi, noise, n_replicas, seed, spacing, network, engine, modes, fit_options,
-                 exact_reference):
+                 exact_reference, kappa=None, v0=None):
     """Replicas at (pi, noise) and their statistics: direct estimates (raw too) and observables."""
     replicas, sim_info = simulate_like(arrays, direct, spacing=spacing, pi=pi, noise=noise, n_replicas=n_replicas,
-                                       seed=seed, network=network, engine=engine, exact_reference=exact_reference)
+                                       seed=seed, network=network, engine=engine, exact_reference=exact_reference,
+                                       kappa=kappa, v0=v0)
     # point estimates only, the stiffness searched from the recording's (the same optimum, to 1e-6 in log)
     fit_options = {**fit_options, "jackknife": False,
                    "log_kappa_start": math.log(direct.physical["kappa"].value)}
-    pis, ds, raw, obs, mperp, mode_ms = replica_statistics(replicas, network=network, modes=modes,
-                                                           fit_options=fit_options)
-    return {"Pi": pis, "D": ds, "Pi_raw": raw, "observables": obs, "M_perp": mperp, "mode_ms": mode_ms,
-            "n": len(pis)}, sim_info
+    pis, ds, raw, nuisance, obs, mperp, mode_ms = replica_statistics(replicas, network=network, modes=modes,
+                                                                     fit_options=fit_options)
+    return {"Pi": pis, "D": ds, "Pi_raw": raw, "nuisance": nuisance, "observables": obs, "M_perp": mperp,
+            "mode_ms": mode_ms, "n": len(pis)}, sim_info
 
 
 def _bootstrap(direct, stats):
@@ -460,92 +470,120 @@ def _iterated(arrays, direct, stats, sim_info, *, budget, seed, **common):
     One bias-correction step assumes the bias is the same at the estimate as at the truth. Far above
     threshold (polarities turning a good part of a turn between frames) the direct estimate of D
     can be twice the truth, and its bias depends on the parameters (a faster rotation, a larger Pi,
-    biases D more). Here ``x = log (Pi, D)`` is moved until the replicas' mean log direct estimate
-    ``m(x)`` equals the data's ``x0``, every round with the same seeds (common random numbers, so
-    ``m`` is a smooth function of ``x``): the Jacobian of ``m`` by finite differences at ``x0``
-    (steps of :data:`JACOBIAN_STEP` in log), then Newton steps (at most 0.5 in log) with Broyden
-    updates, at most :data:`MAX_ITERATIONS` of them, until ``m`` is within its Monte-Carlo error or
-    :data:`ITERATE_TOLERANCE` of one replica's spread of ``x0``. The answer is a last Newton step
-    from the round that came closest. The interval maps the replicas' spread of log estimates there
-    and the Monte-Carlo error of their mean through ``J^-1`` (delta method), adds the last step as the
-    error of the root, and is a Student prediction interval.
+    biases D more). Here ``x = log (Pi, D, kappa, v0)`` is moved until the replicas' mean log direct
+    estimate ``m(x)`` equals the data's ``x0``, every round with the same seeds (common random
+    numbers, so ``m`` is a smooth function of ``x``). The stiffness rate and the speed (the
+    :data:`NUISANCE` parameters) move with Pi and D: their direct estimates are biased there too
+    (v0 by a few per cent), and the time scale of the replicas, ``kappa dt``, sets the bias of D, whose
+    direct estimate responds to D itself only weakly (d log D* / d log D ~ 0.4), so a 1 % error of
+    the replicas' kappa would move D by a few per cent. The Jacobian of ``m``: finite differences at
+    ``x0`` (steps of :data:`JACOBIAN_STEP` in log) in Pi, D and kappa; in v0 the unit column (the
+    estimator is equivariant under a change of length unit, up to the localization noise). Then
+    Newton steps (at most 0.5 in log) with Broyden updates, at most :data:`MAX_ITERATIONS` of them,
+    until ``m`` is within its Monte-Carlo error or :data:`ITERATE_TOLERANCE` of one replica's spread
+    of ``x0``. The answer is a last Newton step from the round that came closest. The interval maps
+    the replicas' spread of log estimates there and the Monte-Carlo error of their mean through
+    ``J^-1`` (delta method), adds the last step as the error of the root, and is a Student
+    prediction interval.
     """
-    x0 = np.log([direct.Pi.value, direct.D.value])
+    names = ("Pi", "D") + NUISANCE
+    ref = np.array([direct.Pi.value, direct.D.value] + [direct.physical[name].value for name in NUISANCE])
 
-    def run(x):
-        st, info = _replica_run(arrays, direct, pi=float(np.exp(x[0])), noise=float(np.exp(x[1])),
+    def to_y(values):  # log(value / direct estimate)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.log(values / ref)
+
+    def from_y(y):
+        return ref * np.exp(y)
+
+    def estimates_of(st):
+        y = to_y(np.column_stack([st["Pi"], st["D"], st["nuisance"]]))
+        return y[np.all(np.isfinite(y), axis=1)]
+
+    def run(y):
+        v = from_y(y)
+        st, info = _replica_run(arrays, direct, pi=float(v[0]), noise=float(v[1]), kappa=float(v[2]), v0=float(v[3]),
                                 n_replicas=budget, seed=seed, **common)
-        logs = np.log(np.column_stack([st["Pi"], st["D"]]))
-        return st, info, logs[np.all(np.isfinite(logs), axis=1)]
+        return st, info, estimates_of(st)
 
-    rounds = []  # (x, m, mc, stats, sim_info, logs)
+    rounds = []  # (y, m, mc, stats, sim_info, estimates): m and mc the mean and its error of the estimates
 
-    def tolerance(r):  # close enough: within the Monte-Carlo error, or half of one replica's spread
-        return np.maximum(r[2], ITERATE_TOLERANCE * r[5].std(0, ddof=1))
+    def distance(r):
+        """How far round r is from the root: the Newton step it leaves in Pi and D, in units of the larger
+        of its Monte-Carlo error and ITERATE_TOLERANCE of one replica's spread (both through J^-1)."""
+        jinv = np.linalg.pinv(jac)
+        spread = np.sqrt(np.diag(jinv @ np.cov(r[5].T, ddof=1) @ jinv.T))
+        mc = np.sqrt(np.diag(jinv @ np.diag(r[2] ** 2) @ jinv.T))
+        return float(np.max(np.abs(jinv @ r[1])[:2] / np.maximum(mc, ITERATE_TOLERANCE * spread)[:2]))
 
-    def record(x, st, info, logs):
-        m, mc = logs.mean(0), logs.std(0, ddof=1) / math.sqrt(len(logs))
-        rounds.append((x, m, mc, st, info, logs))
+    def record(y, st, info, est):
+        m, mc = est.mean(0), est.std(0, ddof=1) / math.sqrt(len(est))
+        rounds.append((y, m, mc, st, info, est))
         return m
 
     def too_few():
         out, bias, method = _bootstrap(direct, stats)
         return out, bias, method + " (the iterated correction had too few fitted replicas)", stats, sim_info
 
-    logs0 = np.log(np.column_stack([stats["Pi"], stats["D"]]))
-    logs0 = logs0[np.all(np.isfinite(logs0), axis=1)]
-    if len(logs0) < 3:
+    def newton(y, m):  # the step towards m = 0 (the data's estimate)
+        return y - np.clip(_solve(jac, m), -0.5, 0.5)
+
+    est0 = estimates_of(stats)
+    if len(est0) < 3:
         return too_few()
-    m0 = record(x0, stats, sim_info, logs0)
-    jac = np.empty((2, 2))
-    for j in range(2):
-        xj = x0.copy()
-        xj[j] += JACOBIAN_STEP
-        st, info, logs = run(xj)
-        if len(logs) < 3:
+    y0 = np.zeros(len(ref))
+    m0 = record(y0, stats, sim_info, est0)
+    jac = np.eye(len(ref))
+    for j in range(3):
+        yj = y0.copy()
+        yj[j] += JACOBIAN_STEP
+        st, info, est = run(yj)
+        if len(est) < 3:
             return too_few()
-        jac[:, j] = (record(xj, st, info, logs) - m0) / JACOBIAN_STEP
-    x, m = x0, m0
+        jac[:, j] = (record(yj, st, info, est) - m0) / JACOBIAN_STEP
+    y, m = y0, m0
     converged = False
     for _ in range(MAX_ITERATIONS):
-        step = np.clip(_solve(jac, m - x0), -0.5, 0.5)
-        x_new = x - step
-        st, info, logs = run(x_new)
-        if len(logs) < 3:
+        y_new = newton(y, m)
+        st, info, est = run(y_new)
+        if len(est) < 3:
             break
-        m_new = record(x_new, st, info, logs)
-        dx, dm = x_new - x, m_new - m
-        jac = jac + np.outer(dm - jac @ dx, dx) / (dx @ dx)
-        x, m = x_new, m_new
-        if np.all(np.abs(m - x0) <= tolerance(rounds[-1])):
+        m_new = record(y_new, st, info, est)
+        dy, dm = y_new - y, m_new - m
+        if np.linalg.norm(dy) >= BROYDEN_STEP:  # (shorter steps: a secant of Monte-Carlo noise)
+            jac = jac + np.outer(dm - jac @ dy, dy) / (dy @ dy)
+        y, m = y_new, m_new
+        if distance(rounds[-1]) <= 1.0:
             converged = True
             break
-    # the round closest to x0 (in units of its tolerance), and a last Newton step from it
-    xb, mb, mcb, st, sim_info, logs = min(rounds, key=lambda r: float(np.max(np.abs(r[1] - x0) / tolerance(r))))
-    tolerance_b = tolerance((xb, mb, mcb, st, sim_info, logs))
-    converged = converged or bool(np.all(np.abs(mb - x0) <= tolerance_b))
-    last_step = np.clip(_solve(jac, mb - x0), -0.5, 0.5)
-    x_final = xb - last_step
-    n_ok = len(logs)
+    # the round closest to the root (in units of its tolerance), and a last Newton step from it
+    closest = min(rounds, key=distance)
+    yb, mb, mcb, st, sim_info, est = closest
+    converged = converged or distance(closest) <= 1.0
+    y_final = newton(yb, mb)
+    last_step = y_final - yb
+    final = from_y(y_final)
+    n_ok = len(est)
     # the spread of one estimate (a new draw: 1 + 1/n), the Monte-Carlo error of the replicas' mean and
-    # the last Newton step (how well the root is known), all mapped through J^-1
-    cov = np.cov(logs.T, ddof=1) * (1 + 1.0 / n_ok)
+    # the last Newton step (how well the root is known), all mapped through J^-1; in log for the interval
+    cov = np.cov(est.T, ddof=1) * (1 + 1.0 / n_ok)
     jinv = np.linalg.pinv(jac)
     var = np.diag(jinv @ (cov + np.diag(mcb ** 2)) @ jinv.T) + last_step ** 2
     sd = np.sqrt(np.maximum(var, 0.0))
     q = _t95(n_ok)
     out, bias = {}, {}
-    for j, name in enumerate(("Pi", "D")):
-        centre = float(np.exp(x_final[j]))
-        out[name] = Estimate(centre, (centre * math.exp(-q * sd[j]), centre * math.exp(q * sd[j])), centre * sd[j],
-                             True, "" if converged else
-                             "the iterated bias correction came no closer than "
-                             f"{np.max(np.abs(mb - x0) / tolerance_b):.1f} times its tolerance in {len(rounds)} rounds")
-        bias[name] = {"log_bias": float(x0[j] - x_final[j]), "applied": True, "se": float(mcb[j]),
-                      "rounds": len(rounds), "converged": converged}
+    for j, name in enumerate(names):
+        centre = float(final[j])
+        if j < 2:
+            out[name] = Estimate(centre, (centre * math.exp(-q * sd[j]), centre * math.exp(q * sd[j])),
+                                 centre * sd[j], True, "" if converged else
+                                 "the iterated bias correction came no closer than "
+                                 f"{distance(closest):.1f} times its tolerance in {len(rounds)} rounds")
+        bias[name] = {"log_bias": float(math.log(ref[j] / centre)), "applied": True, "se": float(mcb[j]),
+                      "rounds": len(rounds), "converged": converged, **({} if j < 2 else {"value": centre})}
     bias["jacobian"] = jac.tolist()
-    bias["history"] = [{"Pi": float(np.exp(r[0][0])), "D": float(np.exp(r[0][1])),
-                        "mean_log_estimate": r[1].tolist()} for r in rounds]
+    bias["history"] = [{**{name: float(v) for name, v in zip(names, from_y(r[0]))},
+                        "mean_estimate": dict(zip(names, from_y(r[1]).tolist()))} for r in rounds]
     stats = {**st, "n": budget * len(rounds)}
     sim_info = {**sim_info, "rounds": len(rounds)}
     return out, bias, ITERATED, stats, sim_info
