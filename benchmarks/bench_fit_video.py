@@ -32,9 +32,13 @@ frames each, budget 16 (about 8 hours on 2 cores); the default 4 seeds of 1500 f
 
 from __future__ import annotations
 
+import os
+
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # two workers on two cores: BLAS threads would oversubscribe them
+
 import argparse
 import importlib
-import os
 import sys
 import tempfile
 import time

@@ -3,6 +3,7 @@ irregular clocks (modelfit.fit.noise, hexbug_tracking.arrays)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -120,9 +121,39 @@ def test_below_threshold_the_simulator_gives_a_finite_interval():
     assert result.D.interval[0] <= 0.01 <= result.D.interval[1]
 
 
+def test_the_turn_integrated_over_a_frame_predicts_the_fast_rotation():
+    """Noise-free rotation far above threshold (41 degrees per frame rms): from the exact state at t
+    and the true parameters, the turn integrated in 8 substeps (exponential midpoint) misses the
+    simulated one by < 1 %; the held-polarity prediction (one step) by 20 %. Its derivative in beta
+    is the finite difference's."""
+    from _fitdata import network
+
+    from hexbug_tracking.lattice import normal_modes
+    from modelfit.fit._kernels import turn_prediction
+    from modelfit.model.simulate import simulate_ladder
+
+    net = network()
+    modes = normal_modes(net)
+    pi, dt = 100 * 0.012713, 2.5                           # model units: v0 = Pi, beta = kappa = 1
+    traj = simulate_ladder(net, pi=pi, noise=0.0, dt=0.01, n_steps=250 * 300, save_every=250, seed=4)
+    u, theta = np.asarray(traj.u)[100:], np.asarray(traj.theta)[100:]
+    q = u.reshape(len(u), -1) @ modes.vectors
+    turn = np.angle(np.exp(1j * np.diff(theta, axis=0)))
+    rms = np.sqrt(np.mean(turn ** 2))
+    assert np.degrees(rms) > 30                              # the hard case: a good part of a turn per frame
+    miss = {}
+    for steps in (1, 8):
+        pred, slope = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0, dt, steps)
+        miss[steps] = np.sqrt(np.mean((turn - pred) ** 2)) / rms
+    assert miss[8] < 0.01 < 0.1 < miss[1], miss
+    shifted, _ = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0 + 1e-6, dt, 8)
+    np.testing.assert_allclose((shifted - pred) / 1e-6, slope, atol=1e-4)
+
+
 def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
     """Far above threshold (Pi = 100 omega_1^2) filmed so that the polarities turn ~0.09 of a turn
-    between frames: the direct D is about twice the truth and v0 a few per cent high; the iterated
+    between frames: the direct fit integrates the turn in substeps, which leaves D damped (the noise
+    of an interval is partly turned back within it) and v0 a few per cent high; the iterated
     correction removes both (it moves the stiffness rate and the speed with Pi and D)."""
     pi, noise = 100 * 0.012713, 0.01
     table = simulated_tracks(pi, noise, frames=2000, save_every=250, seed=2, burn_frames=20)
@@ -130,7 +161,8 @@ def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
     turns = np.abs(np.angle(np.exp(1j * np.diff(theta, axis=0)))).mean() / (2 * np.pi)
     assert turns > 0.08                                     # the hard case: fast rotation between frames
     result = fit_tracks(table, budget=12, seed=1)
-    assert result.direct.D.value > 1.8 * noise              # ... and the direct estimate biased by it
+    assert result.direct.diagnostics["angle_substeps"] > 4
+    assert 0.5 * noise < result.direct.D.value < 0.85 * noise  # ... and the direct estimate biased
     assert result.direct.physical["v0"].value > 1.015 * pi  # (model units: v0 = Pi, kappa = 1)
     assert result.indirect.interval_method == ITERATED
     for est, truth in ((result.Pi, pi), (result.D, noise)):
@@ -139,6 +171,42 @@ def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():
     nuisance = result.indirect.bias
     assert nuisance["v0"]["value"] == pytest.approx(pi, rel=0.005)
     assert nuisance["kappa"]["value"] == pytest.approx(1.0, rel=0.01)
+
+
+def test_fast_rotation_averaged_over_the_exposure_is_fitted():
+    """The rotation of bench_fit_video (36 degrees per frame) recorded as an ideal camera would, each
+    frame the average of the motion over an exposure of half the frame interval (positions, and the
+    circular mean of the polarities), with no tracking error: the fit covers Pi and D. The
+    held-polarity angle regression missed here (D -53 % in the median of 20 seeds, intervals up to
+    250x wide); the turn integrated over the frame recovers it."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_fit_video import scene_of
+
+    from hexbug_tracking.io.tracks import tracks_metadata as meta_of
+    from modelfit.scenes.recording import scene_video
+    from modelfit.scenes.scene import parse_scene
+
+    scene = parse_scene(scene_of("rotation", 0.5, 3, 1500), source="rotation e=0.5")
+    video, motion = scene_video(scene)
+    truth = video.truth().sort_values(["frame", "node"]).reset_index(drop=True)
+    mean_theta = np.angle(np.exp(1j * motion.sub_theta).mean(axis=1))
+    blur = np.angle(np.exp(1j * (mean_theta - motion.theta)))
+    assert np.degrees(np.sqrt(np.mean(blur ** 2))) > 2.0     # the hard case: the exposure moves the angles
+    turns = np.degrees(np.abs(np.angle(np.exp(1j * np.diff(motion.theta, axis=0)))))
+    assert np.median(turns) > 25.0                           # ... of polarities turning fast
+    px_per_la = scene.camera["px_per_cm"] * scene.structure["self_alignment_length_cm"]
+    shift = (motion.sub_u.mean(axis=1) - motion.u) * px_per_la
+    table = truth[["frame", "node", "time", "x", "y", "theta"]].copy()
+    table["x"] = truth["x"].to_numpy() + shift[..., 0].ravel()
+    table["y"] = truth["y"].to_numpy() + shift[..., 1].ravel()
+    table["theta"] = np.angle(np.exp(1j * (truth["theta"].to_numpy() + blur.ravel())))
+    meta = meta_of(truth)
+    table.attrs = {"metadata": meta.replace(camera=dataclasses.replace(meta.camera, exposure=0.5))}
+    result = fit_tracks(table, budget=8, seed=3)
+    assert result.direct.noise.exposure == 0.5
+    for est, truth_value in ((result.Pi, scene.dynamics["Pi"]), (result.D, scene.dynamics["D"])):
+        assert est.interval[0] <= truth_value <= est.interval[1], (est, truth_value)
+        assert abs(est.value / truth_value - 1) < 0.15
 
 
 # ----------------------------------------------------------------------------- real clocks

@@ -395,6 +395,76 @@ def angle_regressor(q, p, theta, complete, phi, a, lam, v0, c):
     return z(x), z(y), ok, z(nmu), z(mm)
 
 
+def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
+    """The turn of every polarity over one frame that the deterministic model predicts from the state
+    at t, integrated in ``substeps`` steps, and its derivative in ``beta`` (numpy).
+
+    Within each step the modes relax exactly towards the polarities held (as in
+    :func:`angle_regressor`) and the polarities turn by ``beta n_perp . du`` (exponential midpoint:
+    the polarities of the half step drive the whole step; second order, 8 steps miss a 41-degree turn
+    by 0.4 %, one step by 20 %). Far above threshold the polarities turn a good part of a turn
+    between frames and the held-polarity prediction misses much of it: on bench_fit_video's
+    rotation (36 degrees per frame) the direct D was 3x the truth with D = 1e-2 and 180x with 1e-4
+    (the miss, not the noise); with the integrated turn it is 0.6-0.8 D for both (what is left: the
+    noise of an interval partly turned back within it, which step 2 removes).
+
+    Parameters
+    ----------
+    q : (T - 1, K) float array
+        Mode displacements at the start of each frame interval.
+    theta : (T - 1, N) float array
+        Polarities at the start (radians; finite).
+    phi : (2N, K) float array
+        Mode vectors.
+    lam : (K,) float array
+        Mode rates ``kappa omega_k^2``.
+    v0, beta, dt : float
+        Speed, inverse self-alignment length (the units of ``q``), frame interval.
+    substeps : int
+
+    Returns
+    -------
+    turn, dturn_dbeta : (T - 1, N) float arrays
+
+    Examples
+    --------
+    One node (its modes are x and y, rates 1), displaced by 1 along y with its polarity along x: it
+    moves along (1, -1) (1 - exp(-t)) and turns towards that velocity, clockwise:
+
+    >>> q, theta = np.array([[0.0, 1.0]]), np.zeros((1, 1))
+    >>> turn, slope = turn_prediction(q, theta, np.eye(2), np.ones(2), 1.0, 1.0, 0.1, 8)
+    >>> round(float(turn[0, 0]), 4), round(float(slope[0, 0]), 4)
+    (-0.0952, -0.095)
+    """
+    h = dt / substeps
+    a, a_half = np.exp(-lam * h), np.exp(-lam * h / 2)
+    gain, gain_half = (1.0 - a) * v0 / lam, (1.0 - a_half) * v0 / lam
+    t_len, n = theta.shape
+
+    def turn(th, dth, qq, dq, gain_, one_a):
+        """The held-polarity displacement and turn from (qq, th), and their beta-derivatives."""
+        cs, sn = np.cos(th), np.sin(th)
+        p = np.stack([cs, sn], axis=-1).reshape(t_len, 2 * n) @ phi
+        dp = np.stack([-sn * dth, cs * dth], axis=-1).reshape(t_len, 2 * n) @ phi
+        step, dstep = gain_ * p - one_a * qq, gain_ * dp - one_a * dq
+        du = (step @ phi.T).reshape(t_len, n, 2)
+        ddu = (dstep @ phi.T).reshape(t_len, n, 2)
+        x = cs * du[..., 1] - sn * du[..., 0]
+        dx = cs * ddu[..., 1] - sn * ddu[..., 0] - dth * (sn * du[..., 1] + cs * du[..., 0])
+        return step, dstep, x, dx
+
+    th, dth = theta.copy(), np.zeros_like(theta)
+    qq, dq = q.copy(), np.zeros_like(q)
+    for _ in range(substeps):
+        # exponential midpoint: the polarities of the half step drive the whole step
+        _, _, x, dx = turn(th, dth, qq, dq, gain_half, 1.0 - a_half)
+        th_mid, dth_mid = th + beta * x, dth + x + beta * dx
+        step, dstep, x, dx = turn(th_mid, dth_mid, qq, dq, gain, 1.0 - a)
+        th, dth = th + beta * x, dth + x + beta * dx
+        qq, dq = qq + step, dq + dstep
+    return th - theta, dth
+
+
 def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm, n_lags=None):
     """Block sums for the angular regression dtheta = beta x + noise (x from :func:`angle_regressor`),
     residual products up to lag ``n_lags`` (default :data:`ANGLE_LAGS`)."""

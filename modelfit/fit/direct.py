@@ -27,7 +27,11 @@ and ``D = D_r/kappa``. The estimator works on tracked frames sampled every ``dt`
   applied only when it is resolved, more than 3 standard errors, otherwise the plain variance, twice
   as precise); with noisy angles ``1/l_a`` uses the previous frame's regressor as an instrument.
   ``dt_eff`` corrects, to first order, for the sampling interval: the noise of the interval turns
-  the polarities, which changes their drift within that same interval.
+  the polarities, which changes their drift within that same interval. Far above threshold, where
+  the predicted turn exceeds :data:`SUBSTEP_TURN` (rms, per frame), holding the polarities misses
+  much of it; the turn is then integrated over the frame in substeps from the same state
+  (:func:`~modelfit.fit._kernels.turn_prediction`) and ``1/l_a`` fitted to it by Gauss-Newton (the
+  same sums, linearized: the turn's derivative in ``1/l_a`` is the regressor).
 * **Uncertainties**: delete-a-block jackknife over ``n_blocks`` contiguous time blocks, on block
   sums (Grams) of the regressions; the stiffness optimum of each deletion from a quadratic fit of
   the criterion on a small grid.
@@ -63,11 +67,14 @@ from hexbug_tracking.trig import sin_cos
 from ._kernels import (
     ANGLE_LAGS,
     OutputError,
+    angle_block_stats,
+    angle_regressor,
     angle_solve,
     angle_sums,
     jackknife_positions,
     minimize_log_kappa,
     refine_log_kappa,
+    turn_prediction,
 )
 from .estimate import Z95, Estimate, positive_estimate
 from .gaps import complete_positions
@@ -79,6 +86,17 @@ __all__ = ["DirectFit", "estimate_direct", "fit_direct", "MIN_FRAMES"]
 MIN_FRAMES = 20
 #: Noise counts as detected when the lag-1 autocovariance is this many standard errors below 0.
 _NOISE_Z = 3.0
+#: Above this rms predicted turn per frame (radians) the angle regression integrates the turn over the
+#: frame (:func:`~modelfit.fit._kernels.turn_prediction`) ...
+SUBSTEP_TURN = 0.1
+#: ... in steps of at most this rms turn ...
+SUBSTEP_LENGTH = 0.08
+#: ... and at most this many of them.
+MAX_SUBSTEPS = 64
+#: Gauss-Newton steps of beta on the integrated turn, at most, until beta moves by less than this
+#: fraction (its standard error is ~1 %).
+GAUSS_NEWTON_STEPS = 8
+GAUSS_NEWTON_TOLERANCE = 1e-4
 #: Gaps up to this many frames are bridged by linear interpolation of the positions.
 MAX_GAP = 2
 
@@ -295,13 +313,44 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
 
     beta0, g0_0, g1_0, _ = angle_solve(angsum, False)
+    # far above threshold the polarities turn a good part of a turn between frames: the turn is then
+    # integrated over the frame in substeps, and beta fitted to it by Gauss-Newton (the regression
+    # linearized at the last beta: the same sums, with the turn's derivative in beta as regressor)
+    turn_rms = abs(beta0) * math.sqrt(angsum["xx"] / max(angsum["n"], 1.0))
+    substeps = 1 if not turn_rms > SUBSTEP_TURN else min(MAX_SUBSTEPS, math.ceil(turn_rms / SUBSTEP_LENGTH))
+    diag["angle_substeps"] = substeps
+    if substeps > 1:
+        _, y_obs, ok_lin, nmu_lin, mm_lin = angle_regressor(q_model, p, np.where(np.isfinite(theta), theta, 0.0),
+                                                                np.ones(t_len, bool), phi, a, lam, v0, np.zeros_like(lam))
+        ok_lin &= np.isfinite(theta[:-1]) & np.isfinite(theta[1:])
+        q_start = q_model[:-1]
+        th_start = np.where(ok_lin, theta[:-1], 0.0)
+        blocks = np.searchsorted(starts, np.arange(t_len), side="right") - 1
+        gauss_newton_iv = noise_correction == "on" or (noise_correction == "auto" and not exact)
+
+        def substep_sums(beta_lin, n_lags):
+            turn, slope = turn_prediction(q_start, th_start, phi, lam, v0, beta_lin, dt, substeps)
+            zero = lambda arr: np.where(ok_lin, arr, 0.0)
+            return angle_block_stats(zero(slope), zero(y_obs - turn + beta_lin * slope), ok_lin, blocks, len(starts),
+                                     zero(nmu_lin), zero(mm_lin), n_lags)
+
+        beta_lin = beta0
+        for _ in range(GAUSS_NEWTON_STEPS):
+            ang = substep_sums(beta_lin, 1 if exact else ANGLE_LAGS)
+            angsum = {k: v.sum() for k, v in ang.items()}
+            beta_new = angle_solve(angsum, gauss_newton_iv)[0]
+            if abs(beta_new - beta_lin) <= GAUSS_NEWTON_TOLERANCE * abs(beta_lin):
+                break  # (the sums linearized at beta_lin hold to second order in the difference)
+            beta_lin = beta_new
+        _, g0_0, g1_0, _ = angle_solve(angsum, False)
     ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
     if noise_correction == "auto":
         noise_on = bool(not exact or ang_noise_z > _NOISE_Z)
     else:
         noise_on = noise_correction == "on"
     if noise_on and exact:
-        ang = angle_sums(*angle_args, engine=engine, n_lags=ANGLE_LAGS)
+        ang = substep_sums(beta_lin, ANGLE_LAGS) if substeps > 1 else angle_sums(*angle_args, engine=engine,
+                                                                                  n_lags=ANGLE_LAGS)
         angsum = {k: v.sum() for k, v in ang.items()}
     diag["noise_correction"] = noise_on
     diag["noise_detection_z"] = float(ang_noise_z)
