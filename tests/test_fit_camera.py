@@ -24,6 +24,14 @@ from modelfit.fit.indirect import BELT, BOOTSTRAP, ITERATED, JACKKNIFE
 from modelfit.fit.pipeline import fit_document, fit_tracks
 
 
+def _bench_fit_video():
+    """benchmarks/bench_fit_video.py, whose camera scenes and jobs these tests reuse."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_fit_video
+
+    return bench_fit_video
+
+
 @pytest.mark.parametrize("exposure", [0.5, 1.0], ids=["half_frame_exposure", "full_frame_exposure"])
 def test_exposure_averaging_biases_the_naive_d_not_the_covariance_estimate(exposure):
     """Frames averaged over the exposure shrink the angle increments (for diffusion, by 1 - exposure/3) and
@@ -179,14 +187,10 @@ def test_fast_rotation_averaged_over_the_exposure_is_fitted():
     circular mean of the polarities), with no tracking error: the fit covers Pi and D. The
     held-polarity angle regression missed here (D -53 % in the median of 20 seeds, intervals up to
     250x wide); the turn integrated over the frame recovers it."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_fit_video import scene_of
-
-    from hexbug_tracking.io.tracks import tracks_metadata as meta_of
     from modelfit.scenes.recording import scene_video
     from modelfit.scenes.scene import parse_scene
 
-    scene = parse_scene(scene_of("rotation", 0.5, 3, 1500), source="rotation e=0.5")
+    scene = parse_scene(_bench_fit_video().scene_of("rotation", 0.5, 3, 1500), source="rotation e=0.5")
     video, motion = scene_video(scene)
     truth = video.truth().sort_values(["frame", "node"]).reset_index(drop=True)
     mean_theta = np.angle(np.exp(1j * motion.sub_theta).mean(axis=1))
@@ -194,13 +198,14 @@ def test_fast_rotation_averaged_over_the_exposure_is_fitted():
     assert np.degrees(np.sqrt(np.mean(blur ** 2))) > 2.0     # the hard case: the exposure moves the angles
     turns = np.degrees(np.abs(np.angle(np.exp(1j * np.diff(motion.theta, axis=0)))))
     assert np.median(turns) > 25.0                           # ... of polarities turning fast
+    # the scene's camera is not rotated: the model's axes are the image's, 1 l_a = px_per_la pixels
     px_per_la = scene.camera["px_per_cm"] * scene.structure["self_alignment_length_cm"]
     shift = (motion.sub_u.mean(axis=1) - motion.u) * px_per_la
     table = truth[["frame", "node", "time", "x", "y", "theta"]].copy()
     table["x"] = truth["x"].to_numpy() + shift[..., 0].ravel()
     table["y"] = truth["y"].to_numpy() + shift[..., 1].ravel()
     table["theta"] = np.angle(np.exp(1j * (truth["theta"].to_numpy() + blur.ravel())))
-    meta = meta_of(truth)
+    meta = tracks_metadata(truth)
     table.attrs = {"metadata": meta.replace(camera=dataclasses.replace(meta.camera, exposure=0.5))}
     result = fit_tracks(table, budget=8, seed=3)
     assert result.direct.noise.exposure == 0.5
@@ -308,8 +313,7 @@ def test_exposure_options_are_checked_once_and_stored(tmp_path):
 def _tracked_scene(regime, exposure, seed, frames):
     """One of bench_fit_video's camera scenes rendered and tracked with ``hexbug track``: (tracks, truth).
     A node or two may be warned of as uncertain head/tail, rightly; the warning is not the test's."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_fit_video import scene_of
+    scene_of = _bench_fit_video().scene_of
 
     from hexbug_tracking.io.tracks import read_tracks
     from hexbug_tracking.track import track_video
@@ -379,8 +383,7 @@ def test_fit_on_tracked_video_with_full_exposure_motion_blur():
     about -45 %, the camera fit's D is within 5 % and its interval covers the truth, the same seeds'
     truth tables fit D within 3 % (Pi, whose sampling error at 1500 frames is ~4 %, within 12 % for
     both)."""
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_fit_video import one_seed
+    one_seed = _bench_fit_video().one_seed
 
     rows = [r for seed in (200, 201) for r in one_seed(("nica", 1.0, seed, 1500, 8))]
     by_fit = {name: [r for r in rows if r["fit"] == name] for name in ("camera", "naive", "truth")}

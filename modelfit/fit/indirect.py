@@ -57,15 +57,16 @@ MAX_REPLICA_BATCH = 8
 REPLICA_BATCH_BYTES = 150_000_000
 #: A bias of the direct estimator larger than this (in log) is removed by iterating (:func:`_iterated`).
 ITERATE_BIAS = 0.05
-#: Most Newton rounds of the iterated bias correction (each of the whole budget), after the two of its
+#: Most Newton rounds of the iterated bias correction (each of the whole budget), after the three of its
 #: finite-difference Jacobian...
 MAX_ITERATIONS = 5
-#: ... whose steps are this long in log Pi, log D and log kappa; Newton steps shorter than this (in log)
-#: leave the Jacobian as it is (Broyden's update from them would mostly fit Monte-Carlo noise).
+#: ... whose steps are this long in log Pi, log D and log kappa.
 JACOBIAN_STEP = 0.1
+#: Newton steps shorter than this (in log) leave the Jacobian as it is (Broyden's update from them
+#: would mostly fit Monte-Carlo noise).
 BROYDEN_STEP = 0.05
-#: The replicas reproduce the data's direct estimate when their mean log estimate is within its
-#: Monte-Carlo error or this fraction of one replica's spread of it (the interval's scale).
+#: The replicas reproduce the data's direct estimate when the Newton step left in Pi and D is within
+#: its Monte-Carlo error or this fraction of one replica's spread (the interval's scale).
 ITERATE_TOLERANCE = 0.5
 #: Parameters of the direct fit besides Pi and D that the iterated correction moves too (:func:`_iterated`).
 NUISANCE = ("kappa", "v0")
@@ -469,19 +470,20 @@ def _iterated(arrays, direct, stats, sim_info, *, budget, seed, **common):
 
     One bias-correction step assumes the bias is the same at the estimate as at the truth. Far above
     threshold (polarities turning a good part of a turn between frames) the direct estimate of D
-    can be twice the truth, and its bias depends on the parameters (a faster rotation, a larger Pi,
-    biases D more). Here ``x = log (Pi, D, kappa, v0)`` is moved until the replicas' mean log direct
-    estimate ``m(x)`` equals the data's ``x0``, every round with the same seeds (common random
-    numbers, so ``m`` is a smooth function of ``x``). The stiffness rate and the speed (the
-    :data:`NUISANCE` parameters) move with Pi and D: their direct estimates are biased there too
-    (v0 by a few per cent), and the time scale of the replicas, ``kappa dt``, sets the bias of D, whose
-    direct estimate responds to D itself only weakly (d log D* / d log D ~ 0.4), so a 1 % error of
-    the replicas' kappa would move D by a few per cent. The Jacobian of ``m``: finite differences at
+    is 0.6-0.8 of the truth (the noise of an interval is partly turned back within it), and its
+    bias depends on the parameters. Here ``x = log (Pi, D, kappa, v0)`` is moved until the
+    replicas' mean log direct estimate ``m(x)`` equals the data's ``x0``, every round with the same
+    seeds (common random numbers, so ``m`` is a smooth function of ``x``). The stiffness rate and the
+    speed (the :data:`NUISANCE` parameters) move with Pi and D: their direct estimates are biased
+    there too (v0 by a few per cent), and the time scale of the replicas, ``kappa dt``, sets the bias
+    of D (with kappa and v0 held at their direct estimates, D came out 3 % low in the median of 40
+    exact records). The Jacobian of ``m``: finite differences at
     ``x0`` (steps of :data:`JACOBIAN_STEP` in log) in Pi, D and kappa; in v0 the unit column (the
     estimator is equivariant under a change of length unit, up to the localization noise). Then
-    Newton steps (at most 0.5 in log) with Broyden updates, at most :data:`MAX_ITERATIONS` of them,
-    until ``m`` is within its Monte-Carlo error or :data:`ITERATE_TOLERANCE` of one replica's spread
-    of ``x0``. The answer is a last Newton step from the round that came closest. The interval maps
+    Newton steps (at most 0.5 in log) with Broyden updates (from steps of at least
+    :data:`BROYDEN_STEP`), at most :data:`MAX_ITERATIONS` of them, until the step left in Pi and D
+    is within its Monte-Carlo error or :data:`ITERATE_TOLERANCE` of one replica's spread (both
+    through ``J^-1``). The answer is a last Newton step from the round that came closest. The interval maps
     the replicas' spread of log estimates there and the Monte-Carlo error of their mean through
     ``J^-1`` (delta method), adds the last step as the error of the root, and is a Student
     prediction interval.
