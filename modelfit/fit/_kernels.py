@@ -465,6 +465,17 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
     return th - theta, dth
 
 
+def frame_blocks(starts, t_len: int) -> np.ndarray:
+    """The time block of each of ``t_len`` frames, blocks beginning at the frames ``starts``.
+
+    Examples
+    --------
+    >>> frame_blocks(np.array([0, 3]), 5).tolist()
+    [0, 0, 0, 1, 1]
+    """
+    return np.searchsorted(starts, np.arange(t_len), side="right") - 1
+
+
 def angle_block_stats(x, y, ok, blocks, n_blocks, nmu, mm, n_lags=None):
     """Block sums for the angular regression dtheta = beta x + noise (x from :func:`angle_regressor`),
     residual products up to lag ``n_lags`` (default :data:`ANGLE_LAGS`)."""
@@ -599,7 +610,7 @@ def angle_sums(q, p, theta, theta_ok, phi, a, lam, v0, starts, engine: str = "nu
     ok &= theta_ok[:-1] & theta_ok[1:]
     for arr in (x, y, nmu, mm):  # fresh arrays: zeroed in place where an increment is missing
         arr[~ok] = 0.0
-    blocks = np.searchsorted(starts, np.arange(len(q)), side="right") - 1
+    blocks = frame_blocks(starts, len(q))
     return angle_block_stats(x, y, ok, blocks, len(starts), nmu, mm, n_lags)
 
 

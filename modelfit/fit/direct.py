@@ -71,6 +71,7 @@ from ._kernels import (
     angle_regressor,
     angle_solve,
     angle_sums,
+    frame_blocks,
     jackknife_positions,
     minimize_log_kappa,
     refine_log_kappa,
@@ -307,7 +308,8 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     a = np.exp(-lam * dt)
     angle_args = (q_model, p, theta, np.isfinite(theta), phi, a, lam, v0, starts)
     # an exact record needs the longer lags only if it shows noise after all (below)
-    ang = angle_sums(*angle_args, engine=engine, n_lags=1 if exact else ANGLE_LAGS)
+    n_lags = 1 if exact else ANGLE_LAGS
+    ang = angle_sums(*angle_args, engine=engine, n_lags=n_lags)
     angsum = {k: v.sum() for k, v in ang.items()}
     diag["angle_increments"] = int(angsum["n"])
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
@@ -321,11 +323,11 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     diag["angle_substeps"] = substeps
     if substeps > 1:
         _, y_obs, ok_lin, nmu_lin, mm_lin = angle_regressor(q_model, p, np.where(np.isfinite(theta), theta, 0.0),
-                                                                np.ones(t_len, bool), phi, a, lam, v0, np.zeros_like(lam))
+                                                            np.ones(t_len, bool), phi, a, lam, v0, np.zeros_like(lam))
         ok_lin &= np.isfinite(theta[:-1]) & np.isfinite(theta[1:])
         q_start = q_model[:-1]
         th_start = np.where(ok_lin, theta[:-1], 0.0)
-        blocks = np.searchsorted(starts, np.arange(t_len), side="right") - 1
+        blocks = frame_blocks(starts, t_len)
         gauss_newton_iv = noise_correction == "on" or (noise_correction == "auto" and not exact)
 
         def substep_sums(beta_lin, n_lags):
@@ -336,7 +338,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
 
         beta_lin = beta0
         for _ in range(GAUSS_NEWTON_STEPS):
-            ang = substep_sums(beta_lin, 1 if exact else ANGLE_LAGS)
+            ang = substep_sums(beta_lin, n_lags)
             angsum = {k: v.sum() for k, v in ang.items()}
             beta_new = angle_solve(angsum, gauss_newton_iv)[0]
             if abs(beta_new - beta_lin) <= GAUSS_NEWTON_TOLERANCE * abs(beta_lin):

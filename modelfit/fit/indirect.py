@@ -259,8 +259,8 @@ def replica_statistics(replicas, *, network: SpringNetwork, modes, fit_options: 
         obs.append(_observable_vector(st))
         mperp.append(st.M_perp[st.kept])
         mode_ms.append(st.polarity_ms)
-    return (np.array(pis, float), np.array(ds, float), np.array(raw, float), np.array(nuisance, float).reshape(-1, 2),
-            obs, mperp, mode_ms)
+    nuisance = np.array(nuisance, float).reshape(-1, len(NUISANCE))
+    return np.array(pis, float), np.array(ds, float), np.array(raw, float), nuisance, obs, mperp, mode_ms
 
 
 def _ks(a, b) -> float:
