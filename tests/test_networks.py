@@ -8,6 +8,7 @@ against an independent reference, the exact beam-element frame with the ring rot
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -20,6 +21,7 @@ from hexbug_tracking.errors import LatticeError, ParameterError
 from hexbug_tracking.io.network import network_from_dict, network_to_dict, read_network, write_network
 from hexbug_tracking.lattice import Ladder, dynamical_matrix, dynamical_matrix_terms, normal_modes
 from hexbug_tracking.networks import Chain, TriangularLattice, build_network
+from modelfit.sweeps.report_width import _RATIO_GRID, BEAM_BOUND_4_3, width_ratio
 
 RING = 0.33  # the experiment's rings: outer radius ~2.8 cm on an 8.5 cm spacing
 
@@ -119,6 +121,18 @@ def test_bending_between_rings_makes_the_transverse_stiffness_grow_with_width():
     points = [normal_modes(Ladder(w, 12, bending=b), k=1).omega2[0] for w in (2, 6)]
     points_exact = [sla.eigvalsh(_frame_reference(w, 12, b, 0.0))[0] for w in (2, 6)]
     assert points[1] / points[0] < 1.05 and points_exact[1] / points_exact[0] < 1.05
+
+
+def test_no_bending_makes_width_4_more_than_15_8_stiffer_than_width_3():
+    """The paper report's beam bound (Fig. 1 section): a ladder of W rows bent as a beam has a stiffness per
+    node growing as W^2 - 1, everything else less, so omega_1^2(4) / omega_1^2(3) < 15/8, in this model over
+    the report's grid and in the exact beam frame from weak to stiff springs, with and without rings."""
+    ratios = [width_ratio(*at) for at in itertools.product(*_RATIO_GRID)]
+    assert min(ratios) >= 1.0 - 1e-9 and max(ratios) < BEAM_BOUND_4_3
+    assert max(ratios) > 1.25                        # the grid does reach the model's strongest width dependence
+    frame = [sla.eigvalsh(_frame_reference(4, 12, b, r))[0] / sla.eigvalsh(_frame_reference(3, 12, b, r))[0]
+             for b in (1e-3, 1e-2, 1e-1) for r in (0.0, 0.33)]
+    assert 1.0 < max(frame) < BEAM_BOUND_4_3
 
 
 def test_ideal_ladder_is_unchanged():

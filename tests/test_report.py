@@ -179,6 +179,22 @@ def _toml(data) -> str:
     return "\n".join(f"[{s}]\n" + "\n".join(f"{k} = {value(v)}" for k, v in vals.items()) for s, vals in data.items())
 
 
+def test_fig1_section_on_shrunken_width_sweeps(tmp_path):
+    """Fig. 1 end to end on short runs: the three sweeps, their figures, the threshold-gap claim."""
+    _shrunken(tmp_path, "fig1_width", {"width": [2, 3, 4], "Pi": [0.07], "D": [0.002]})
+    _shrunken(tmp_path, "fig1_width_scan", {"width": [2, 3, 4], "Pi": [0.07], "D": [0.002]})
+    _shrunken(tmp_path, "fig1_threshold", {"width": [3, 4], "Pi_minus_Pic": [-1.0, 0.0, 1.0], "D": [0.002]})
+    text = report.write_report(tmp_path / "report", only=["fig1"], serial=True, sweeps_dir=tmp_path,
+                               progress=False).read_text()
+    for png in ("fig1.png", "fig1_threshold.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 20_000
+    section = text[text.index("## Fig. 1"):]
+    assert "**How far apart the thresholds must be**" in section and "| disordered up to |" in section
+    assert "15/8 = 1.875" in section
+    summary = text[text.index("## Summary"):text.index("## Fig. 1")]
+    assert "the width's transverse stiffness puts W = 4 below threshold" in summary
+
+
 def test_report_on_shrunken_reduced_model_sweeps(tmp_path):
     """Figs. 4-6 end to end on cheap runs; the summary table has a row per claim."""
     _shrunken(tmp_path, "fig6_cg", {"D": [0.1, 0.01], "Pi_minus_Pic": [0.005, 0.01, 0.02, 0.05, 0.2]})

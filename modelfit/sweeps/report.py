@@ -59,7 +59,7 @@ FULL_DURATION = 5.0
 FULL_REPLICAS = 4
 #: Section name -> the sweep files it needs, in the order of the report (the paper's figures, then ours).
 FIGURES = {
-    "fig1": ("fig1_width", "fig1_width_scan"),  # fig:zero_gravity: ladders whose springs bend between finite rings
+    "fig1": ("fig1_width", "fig1_width_scan", "fig1_threshold"),  # fig:zero_gravity: ladders whose springs bend between finite rings
     "fig2": ("fig2",),
     "fig3": ("fig3_pi", "fig3_noise", "fig3_onset", "fig3_size"),
     "fig4": ("fig4_rail_series", "fig4_5_rail", "fig4_5_rail_weak", "fig4_5_rail_noise"),

@@ -12,15 +12,38 @@ and reports the regime, the frequency and the condensation per W against the exp
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 
 from .report_common import Claim, Section, figure, fmt, md_table, save
+from .tasks import ladder_omega2
 
-__all__ = ["section_fig1"]
+__all__ = ["section_fig1", "threshold_edges", "width_ratio", "BEAM_BOUND_4_3"]
 
 _KIND = {"transverse": "gold", "longitudinal": "tab:blue"}
 #: Model time of the time series drawn (the statistics use the whole run).
 SHOWN = 15000.0
+#: Largest omega_1^2(W = 4) / omega_1^2(W = 3) a ladder of W rows can get from bending: its global bending as a
+#: beam has EI = k l^2 W (W^2 - 1) / 12 (rows of axial stiffness k at spacing l), a stiffness per node growing
+#: as W^2 - 1; every other part (the prestretch's tension, the springs' own bending, the rungs, a shear
+#: compliance in series) grows less with W, so the sum grows at most as (4^2 - 1) / (3^2 - 1).
+BEAM_BOUND_4_3 = 15 / 8
+#: Prestretch, ring radius (l_eq) and flexural rigidity (k l_eq^3) over which the report looks for this model's
+#: largest omega_1^2(W = 4) / omega_1^2(W = 3) (L = 12).
+_RATIO_GRID = ((1.001, 1.01, 1.05, 1.1, 1.28), (0.0, 0.2, 0.33, 0.45), (3e-4, 1e-3, 3e-3, 1e-2, 3e-2))
+
+
+def width_ratio(prestretch: float, ring_radius: float, bending: float, length: int = 12) -> float:
+    """``omega_1^2(W = 4) / omega_1^2(W = 3)`` of bending ladders (:func:`hexbug_tracking.Ladder`), L = ``length``.
+
+    Examples
+    --------
+    >>> round(width_ratio(1.28, 0.33, 0.016), 3), round(width_ratio(1.28, 0.0, 0.0), 3)   # the ideal ladder: 1
+    (1.167, 1.0)
+    """
+    return ladder_omega2(4, length, prestretch, bending, ring_radius) / ladder_omega2(3, length, prestretch, bending,
+                                                                                   ring_radius)
 
 
 def _mean_se(values):
@@ -129,10 +152,14 @@ def section_fig1(res, outdir) -> Section:
                         "reproduced" if all(by_w[w]["<a_1^2> x 2N"] > 10 for w in (2, 3) if w in by_w) else "differs",
                         "the polarity condenses on the lowest, transverse mode"))
     scan_text = ""
+    if "fig1_threshold" in res:
+        threshold_text, threshold_claim = _threshold_section(res["fig1_threshold"].table, outdir)
+        claims.append(threshold_claim)
+        scan_text += threshold_text
     if "fig1_width_scan" in res:
         scan_rows, scan_claim = _width_scan(res["fig1_width_scan"].table)
         claims.append(scan_claim)
-        scan_text = ("\n**Where the three observations could hold together** (`fig1_width_scan`: the same ladders, "
+        scan_text += ("\n**Where the three observations could hold together** (`fig1_width_scan`: the same ladders, "
                      "one Pi and D for the three widths on a grid, 2 replicas each; 'a / b' where the replicas' "
                      "regimes differ; f3 - f2 with its standard error):\n\n"
                      + md_table(scan_rows) + "\n")
@@ -154,3 +181,113 @@ def section_fig1(res, outdir) -> Section:
             "falls faster with Pi/omega_1^2 than omega_1^2 rises); f_peak is the largest peak of the M_perp "
             "spectrum, mean and standard error over the replicas that have one.\n" + scan_text)
     return Section("Fig. 1 -- ladders of width W = 2, 3, 4 with springs that bend (fig:zero_gravity)", body, claims)
+
+
+def threshold_edges(table) -> list[dict]:
+    """Per (W, D): how far up a ladder stays disordered and from where it oscillates, in Pi / Pi_c.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        Rows of a ``bending_ladder`` (or ``ladder``) sweep with columns ``width``, ``D``, ``Pi``,
+        ``Pi_c``, ``omega2``, ``regime`` (one row per replica).
+
+    Returns
+    -------
+    list of dict
+        ``W``, ``D``, ``omega_1^2``, ``disordered up to`` (the largest Pi / Pi_c of the grid up to which
+        every replica at every point is disordered), ``next above`` (the grid point after it),
+        ``oscillating from`` (the smallest Pi / Pi_c from which every replica at every point oscillates),
+        ``next below``; NaN where the grid holds no such point.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> regimes = ["disordered", "disordered", "stochastic-reversals", "oscillating", "oscillating"]
+    >>> t = pd.DataFrame({"width": 3, "D": 0.001, "omega2": 0.03, "Pi_c": 0.062,
+    ...                   "Pi": 0.062 * np.array([0.5, 0.6, 0.8, 1.0, 1.1]), "regime": regimes})
+    >>> row = threshold_edges(t)[0]
+    >>> [round(row[k], 2) for k in ("disordered up to", "next above", "oscillating from", "next below")]
+    [0.6, 0.8, 1.0, 0.8]
+    """
+    rows = []
+    for (w, d), group in table.groupby(["width", "D"]):
+        x = (group["Pi"] / group["Pi_c"]).round(9)
+        regimes = group["regime"].groupby(x).agg(set).sort_index()
+        xs = regimes.index.to_numpy(float)
+        n_dis = next((i for i, r in enumerate(regimes) if r != {"disordered"}), len(xs))
+        n_osc = next((i for i, r in enumerate(regimes.iloc[::-1]) if r != {"oscillating"}), len(xs))
+
+        def at(i):
+            return float(xs[i]) if 0 <= i < len(xs) else float("nan")
+
+        rows.append({"W": int(w), "D": float(d), "omega_1^2": float(group["omega2"].iloc[0]),
+                     "disordered up to": at(n_dis - 1), "next above": at(n_dis),
+                     "oscillating from": at(len(xs) - n_osc) if n_osc else float("nan"),
+                     "next below": at(len(xs) - n_osc - 1)})
+    return rows
+
+
+def _threshold_section(table, outdir):
+    """The crossover of the W = 3 and 4 ladders (sweep ``fig1_threshold``): the threshold gap W = 4 would need."""
+    edges = threshold_edges(table)
+    by = {(r["W"], r["D"]): r for r in edges}
+    d_values = sorted({r["D"] for r in edges})
+    fig, axes = figure(1, len(d_values), (5.2 * len(d_values), 3.6))
+    markers = {"disordered": "o", "oscillating": "s", "stochastic-reversals": "^", "undetermined": "x",
+               "frozen-polarized": "D"}
+    for ax, d in zip(axes[0], d_values):
+        for w, color in ((3, "tab:green"), (4, "tab:purple")):
+            g = table[(table["width"] == w) & (table["D"] == d)]
+            x = g["Pi"] / g["Pi_c"]
+            ratio = g["rms_M_perp"] * np.sqrt(2 * g["N"])
+            mean = ratio.groupby(x.round(9)).mean()
+            ax.plot(mean.index, mean.to_numpy(), color=color, lw=1, label=f"W = {w}")
+            for regime, m in markers.items():
+                pick = (g["regime"] == regime).to_numpy()
+                if pick.any():
+                    ax.scatter(x[pick], ratio[pick], marker=m, s=18, color=color, label=regime if w == 3 else None)
+        ax.axhline(np.sqrt(2), color="k", ls="--", lw=0.8)
+        ax.set(yscale="log", xlabel=r"$\Pi / \Pi_c$, $\Pi_c = 2(\omega_1^2 + D)$ of each width",
+               ylabel=r"rms $M_\perp$ / random level $1/\sqrt{2N}$", title=f"D = {d:g}")
+        ax.legend(fontsize=7)
+    save(fig, outdir / "fig1_threshold.png")
+    need, have = [], []
+    for d in d_values:
+        w3, w4 = by.get((3, d)), by.get((4, d))
+        if w3 is None or w4 is None:
+            continue
+        need.append((w3["next below"] / w4["next above"], w3["oscillating from"] / w4["disordered up to"], d))
+        have.append((w4["omega_1^2"] + d) / (w3["omega_1^2"] + d))
+    low = min((n[0] for n in need), default=float("nan"))
+    best, best_at = max((width_ratio(*at), at) for at in itertools.product(*_RATIO_GRID))
+    text = ("\n**How far apart the thresholds must be** (`fig1_threshold`: the W = 3 and 4 ladders through "
+            "their crossover, each on its own scale Pi = Pi_c + x omega_1^2, 2 replicas per point; "
+            "'disordered up to': the largest Pi / Pi_c up to which every replica is disordered, 'oscillating "
+            "from': the smallest from which every replica oscillates, each with its neighbour on the grid; in the "
+            "figure, markers are replicas, lines their means, the dashed line the classifier's order threshold "
+            "sqrt(2) times the random level):\n\n"
+            "![threshold](fig1_threshold.png)\n\n" + md_table(edges) + "\n\n"
+            "At one Pi the W = 3 ladder oscillates and the W = 4 one is disordered only if Pi_c(4) / Pi_c(3) is at "
+            "least (oscillating from, W = 3) / (disordered up to, W = 4): "
+            + "; ".join(f"{a:.2f} to {b:.2f} at D = {d:g}" for a, b, d in need)
+            + " (the grid brackets the edges). The ladders here have Pi_c(4) / Pi_c(3) = "
+            + ", ".join(f"{h:.2f}" for h in have)
+            + f", and no bending can give more than omega_1^2(4) / omega_1^2(3) = 15/8 = {BEAM_BOUND_4_3:.3f}: the "
+            "ladder's global bending as a beam of W rows has EI = k l^2 W (W^2 - 1) / 12, a stiffness per node "
+            "growing as W^2 - 1, and everything else (the prestretch's tension, the springs' own bending, the "
+            "rungs, a shear compliance in series) grows less with W. This model reaches "
+            f"{best:.2f} at most (prestretch {best_at[0]:g}, ring radius {best_at[1]:g}, flexural rigidity "
+            f"{best_at[2]:g} k l_eq^3) over prestretch, ring radius and flexural rigidity {_RATIO_GRID} "
+            "(`width_ratio`). "
+            "So within the paper's model (each node the same friction, active force and noise, linear "
+            "elasticity), a width-dependent transverse stiffness cannot make a W = 4 ladder disordered next to "
+            "an oscillating W = 3 one; the experiment's W = 4 needs something the model lacks (a larger noise or "
+            "friction per node in the wider ladder, or nonlinear elasticity).\n")
+    claim = Claim("fig:zero_gravity + text after fig:simulation_noise",
+                  "the width's transverse stiffness puts W = 4 below threshold next to an oscillating W = 3",
+                  "W = 4 disordered, W = 3 oscillating (the experiment)",
+                  f"needs Pi_c(4)/Pi_c(3) >= {low:.2f}; bending gives <= 15/8", "--",
+                  "differs" if low > BEAM_BOUND_4_3 else "partly",
+                  "fig1_threshold: the edges of disorder and oscillation in Pi / Pi_c; the beam bound on omega_1^2")
+    return text, claim
