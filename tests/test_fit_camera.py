@@ -151,11 +151,66 @@ def test_the_turn_integrated_over_a_frame_predicts_the_fast_rotation():
     assert np.degrees(rms) > 30                              # the hard case: a good part of a turn per frame
     miss = {}
     for steps in (1, 8):
-        pred, slope = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0, dt, steps)
+        pred, slope, _ = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0, dt, steps)
         miss[steps] = np.sqrt(np.mean((turn - pred) ** 2)) / rms
     assert miss[8] < 0.01 < 0.1 < miss[1], miss
-    shifted, _ = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0 + 1e-6, dt, 8)
+    shifted, _, _ = turn_prediction(q[:-1], theta[:-1], modes.vectors, modes.omega2, pi, 1.0 + 1e-6, dt, 8)
     np.testing.assert_allclose((shifted - pred) / 1e-6, slope, atol=1e-4)
+
+
+def test_the_predicted_spread_of_a_frames_noise_follows_the_simulated_one():
+    """Far above threshold the noise of one frame interval spreads very unequally by the frame's end (a
+    polarity pushing against its spring turns away from it, one pulled along it is held): from 10 states
+    of the fast rotation, 200 noisy runs of one frame each (D = 1e-5, linear response) give each node's
+    variance of the end angle. The predicted spread (own-node propagation, the displacement's feedback
+    left out: about twice the simulated variance) ranges over a factor > 5 as the simulated one does, follows
+    it (log correlation > 0.85), and weighting by it removes most of the inefficiency of the plain
+    variance (mean v^2 / mean(v)^2: 1.27 -> 1.06 when measured)."""
+    from _fitdata import network
+
+    from hexbug_tracking.lattice import normal_modes
+    from modelfit.fit._kernels import turn_prediction
+    from modelfit.model.simulate import simulate_ladder
+
+    net = network()
+    modes = normal_modes(net)
+    pi, dt, noise, runs = 100 * 0.012713, 2.5, 1e-5, 200    # model units: v0 = Pi, beta = kappa = 1
+    traj = simulate_ladder(net, pi=pi, noise=0.0, dt=0.01, n_steps=250 * 250, save_every=250, seed=4)
+    u, theta = np.asarray(traj.u)[100:], np.asarray(traj.theta)[100:]
+    pick = np.arange(0, 150, 15)
+    q = u.reshape(len(u), -1) @ modes.vectors
+    _, _, spread = turn_prediction(q[pick], theta[pick], modes.vectors, modes.omega2, pi, 1.0, dt, 16)
+    simulated = []
+    for s in pick:
+        run = simulate_ladder(net, pi=pi, noise=noise, dt=0.01, n_steps=250, save_every=250, seed=int(s),
+                              theta0=np.tile(theta[s], (runs, 1)), u0=np.tile(u[s], (runs, 1, 1)), replicas=runs)
+        end = np.asarray(run.theta)[:, -1]
+        simulated.append(np.angle(np.exp(1j * (end - theta[s + 1]))).var(axis=0) / (2 * noise * dt))
+    v, g = np.ravel(simulated), spread.ravel()
+    assert v.max() / v.min() > 5 and g.max() / g.min() > 5           # the hard case: very unequal spreads
+    assert np.corrcoef(np.log(v), np.log(g))[0, 1] > 0.85
+    assert 0.3 < np.median(v / g) < 0.8
+    plain, weighted = np.mean(v ** 2) / np.mean(v) ** 2, np.mean((v / g) ** 2) / np.mean(v / g) ** 2
+    assert weighted < 1.12 and plain > 1.18, (plain, weighted)
+
+
+def test_weighting_by_the_spread_makes_the_fast_rotations_noise_estimate_precise():
+    """12 exact records of the fast rotation (Pi = 100 omega_1^2, 1500 frames): the direct D's scatter
+    over the seeds with the residuals weighted by their predicted spread is below 0.8x that of the
+    plain residual variance (the same fit told the record is exposure-averaged, which turns the weights
+    off; on an exact record it changes nothing else): 2.3 % -> 0.7 % here (the floor of a variance from
+    36 000 increments: 0.75 %); on bench_fit_video's exact rotation scenes 3.3 % -> 2.3 % (20 seeds)."""
+    pi, noise = 100 * 0.012713, 0.01
+    weighted, plain = [], []
+    for seed in range(12):
+        table = simulated_tracks(pi, noise, frames=1500, save_every=250, seed=seed, burn_frames=20)
+        fit_w, fit_p = fit_direct(table), fit_direct(table, exposure=0.5)
+        assert fit_w.diagnostics["angle_noise_weighted"] and not fit_p.diagnostics["angle_noise_weighted"]
+        assert fit_w.Pi.value == pytest.approx(fit_p.Pi.value, rel=1e-12)   # 1/l_a: the plain regression
+        weighted.append(fit_w.D.value)
+        plain.append(fit_p.D.value)
+    scatter = {name: np.std(v) / np.mean(v) for name, v in (("weighted", weighted), ("plain", plain))}
+    assert scatter["weighted"] < 0.8 * scatter["plain"], scatter
 
 
 def test_fast_rotation_bias_of_the_direct_estimate_is_removed_by_step_2():

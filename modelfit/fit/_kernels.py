@@ -425,24 +425,39 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
     Returns
     -------
     turn, dturn_dbeta : (T - 1, N) float arrays
+    spread : (T - 1, N) float array
+        How much the polarity's own angular noise of the frame has spread by its end, in units of
+        its variance without propagation (``2 D_r dt``): ``(1/dt) int_0^dt exp(2 int_s^dt lambda) ds``,
+        with ``lambda = beta (n_perp . d(du)/d theta - n . du/dt)`` the rate at which a perturbation
+        of the node's own polarity grows (> 0: a polarity pushing against the spring force turns
+        away from it) or decays along the predicted path, constant within each substep. It leaves
+        out the displacement's feedback over the following substeps (a perturbed polarity moves its
+        node, whose spring then turns it back): a weight, not a variance. On bench_fit_video's
+        rotation it ranges over a factor 15 between nodes and frames and follows the simulated
+        variance within a factor ~1.5 (about twice it); weighting the residuals by ``1 / spread``
+        cut the scatter of D there from 5 % to 2 % (``tests/test_fit_camera.py``).
 
     Examples
     --------
     One node (its modes are x and y, rates 1), displaced by 1 along y with its polarity along x: it
-    moves along (1, -1) (1 - exp(-t)) and turns towards that velocity, clockwise:
+    moves along (1, -1) (1 - exp(-t)) and turns towards that velocity, clockwise; over so short a
+    frame its noise hardly spreads:
 
     >>> q, theta = np.array([[0.0, 1.0]]), np.zeros((1, 1))
-    >>> turn, slope = turn_prediction(q, theta, np.eye(2), np.ones(2), 1.0, 1.0, 0.1, 8)
-    >>> round(float(turn[0, 0]), 4), round(float(slope[0, 0]), 4)
-    (-0.0952, -0.095)
+    >>> turn, slope, spread = turn_prediction(q, theta, np.eye(2), np.ones(2), 1.0, 1.0, 0.1, 8)
+    >>> round(float(turn[0, 0]), 4), round(float(slope[0, 0]), 4), round(float(spread[0, 0]), 4)
+    (-0.0952, -0.095, 0.9998)
     """
     h = dt / substeps
     a, a_half = np.exp(-lam * h), np.exp(-lam * h / 2)
     gain, gain_half = (1.0 - a) * v0 / lam, (1.0 - a_half) * v0 / lam
     t_len, n = theta.shape
+    # each node's own displacement response to its polarity over a step: sum_k gain_k phi_k(i) phi_k(i)^T
+    own = np.einsum("k,iak,ibk->iab", gain, phi.reshape(n, 2, -1), phi.reshape(n, 2, -1))
 
     def turn(th, dth, qq, dq, gain_, one_a):
-        """The held-polarity displacement and turn from (qq, th), and their beta-derivatives."""
+        """The held-polarity displacement and turn from (qq, th), their beta-derivatives and the
+        displacement along the polarity."""
         cs, sn = np.cos(th), np.sin(th)
         p = np.stack([cs, sn], axis=-1).reshape(t_len, 2 * n) @ phi
         dp = np.stack([-sn * dth, cs * dth], axis=-1).reshape(t_len, 2 * n) @ phi
@@ -451,18 +466,25 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
         ddu = (dstep @ phi.T).reshape(t_len, n, 2)
         x = cs * du[..., 1] - sn * du[..., 0]
         dx = cs * ddu[..., 1] - sn * ddu[..., 0] - dth * (sn * du[..., 1] + cs * du[..., 0])
-        return step, dstep, x, dx
+        return step, dstep, x, dx, cs * du[..., 0] + sn * du[..., 1]
 
     th, dth = theta.copy(), np.zeros_like(theta)
     qq, dq = q.copy(), np.zeros_like(q)
+    variance = np.zeros_like(theta)
     for _ in range(substeps):
         # exponential midpoint: the polarities of the half step drive the whole step
-        _, _, x, dx = turn(th, dth, qq, dq, gain_half, 1.0 - a_half)
+        _, _, x, dx, _ = turn(th, dth, qq, dq, gain_half, 1.0 - a_half)
         th_mid, dth_mid = th + beta * x, dth + x + beta * dx
-        step, dstep, x, dx = turn(th_mid, dth_mid, qq, dq, gain, 1.0 - a)
+        step, dstep, x, dx, along = turn(th_mid, dth_mid, qq, dq, gain, 1.0 - a)
+        cs, sn = np.cos(th_mid), np.sin(th_mid)
+        response = own[:, 0, 0] * sn * sn - 2 * own[:, 0, 1] * sn * cs + own[:, 1, 1] * cs * cs
+        growth = 2 * beta * (response - along)                 # 2 lambda h
+        small = np.abs(growth) < 1e-6
+        kept = np.where(small, 1.0 + growth / 2, np.expm1(growth) / np.where(small, 1.0, growth))
+        variance = variance * np.exp(growth) + h * kept
         th, dth = th + beta * x, dth + x + beta * dx
         qq, dq = qq + step, dq + dstep
-    return th - theta, dth
+    return th - theta, dth, variance / dt
 
 
 def frame_blocks(starts, t_len: int) -> np.ndarray:
@@ -614,11 +636,14 @@ def angle_sums(q, p, theta, theta_ok, phi, a, lam, v0, starts, engine: str = "nu
     return angle_block_stats(x, y, ok, blocks, len(starts), nmu, mm, n_lags)
 
 
-def angle_solve(s, noise_on):
+def angle_solve(s, noise_on, beta=None):
     """beta, the residual variance g0, lag-1 autocovariance g1 and the sum of the autocovariances of the
-    lags the block sums hold (1 to :data:`ANGLE_LAGS`) of the angular regression."""
+    lags the block sums hold (1 to :data:`ANGLE_LAGS`) of the angular regression (the residuals of
+    ``beta`` when it is given)."""
     n = s["n"]
-    if noise_on and s["zx"] > 0:
+    if beta is not None:
+        pass
+    elif noise_on and s["zx"] > 0:
         # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
         # instrumental variable = the previous frame's regressor
         beta = s["zy"] / s["zx"]

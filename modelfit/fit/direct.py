@@ -87,6 +87,8 @@ __all__ = ["DirectFit", "estimate_direct", "fit_direct", "MIN_FRAMES"]
 MIN_FRAMES = 20
 #: Noise counts as detected when the lag-1 autocovariance is this many standard errors below 0.
 _NOISE_Z = 3.0
+#: Floor of the predicted spread of an increment's noise (``turn_prediction``) when it weights the residual.
+MIN_SPREAD = 1e-3
 #: Above this rms predicted turn per frame (radians) the angle regression integrates the turn over the
 #: frame (:func:`~modelfit.fit._kernels.turn_prediction`) ...
 SUBSTEP_TURN = 0.1
@@ -315,12 +317,14 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
     diag["rms_angle_increment_rad"] = float(np.sqrt(angsum["yy"] / max(angsum["n"], 1)))
 
     beta0, g0_0, g1_0, _ = angle_solve(angsum, False)
+    ang_w = angsum_w = None  # the block sums of the weighted residuals, far above threshold (below)
     # far above threshold the polarities turn a good part of a turn between frames: the turn is then
     # integrated over the frame in substeps, and beta fitted to it by Gauss-Newton (the regression
     # linearized at the last beta: the same sums, with the turn's derivative in beta as regressor)
     turn_rms = abs(beta0) * math.sqrt(angsum["xx"] / max(angsum["n"], 1.0))
     substeps = 1 if not turn_rms > SUBSTEP_TURN else min(MAX_SUBSTEPS, math.ceil(turn_rms / SUBSTEP_LENGTH))
     diag["angle_substeps"] = substeps
+    diag["angle_noise_weighted"] = False
     if substeps > 1:
         _, y_obs, ok_lin, nmu_lin, mm_lin = angle_regressor(q_model, p, np.where(np.isfinite(theta), theta, 0.0),
                                                             np.ones(t_len, bool), phi, a, lam, v0, np.zeros_like(lam))
@@ -330,38 +334,67 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         blocks = frame_blocks(starts, t_len)
         gauss_newton_iv = noise_correction == "on" or (noise_correction == "auto" and not exact)
 
+        # the noise is estimated from the residuals weighted by the predicted spread of each one's own
+        # noise over the frame (which then replaces the first-order interval correction nmu, mm): far
+        # above threshold that spread ranges over an order of magnitude, and the plain variance is
+        # dominated by the most spread increments (D's scatter 5 % -> 2 % on exact records). 1/l_a
+        # stays the plain regression's: weighted, it gained nothing on exact records and leaned further
+        # on the tracked angles' errors. Not for exposure-averaged records, whose residual is not the
+        # noise of the instant propagated (measured: no gain there)
+        weighted = not exposure
+        diag["angle_noise_weighted"] = weighted
+
         def substep_sums(beta_lin, n_lags):
-            turn, slope = turn_prediction(q_start, th_start, phi, lam, v0, beta_lin, dt, substeps)
-            zero = lambda arr: np.where(ok_lin, arr, 0.0)
-            return angle_block_stats(zero(slope), zero(y_obs - turn + beta_lin * slope), ok_lin, blocks, len(starts),
-                                     zero(nmu_lin), zero(mm_lin), n_lags)
+            """The block sums linearized at beta_lin, and those of the weighted residuals (or None)."""
+            turn, slope, spread = turn_prediction(q_start, th_start, phi, lam, v0, beta_lin, dt, substeps)
+            miss = y_obs - turn
+            miss -= (2 * np.pi) * np.round(miss / (2 * np.pi))     # a turn of more than half a turn wraps
+            y_lin = miss + beta_lin * slope
+
+            def sums(weight, nmu, mm):
+                zero = lambda arr: np.where(ok_lin, arr * weight, 0.0)
+                return angle_block_stats(zero(slope), zero(y_lin), ok_lin, blocks, len(starts), zero(nmu),
+                                         zero(mm), n_lags)
+
+            plain = sums(1.0, nmu_lin, mm_lin)
+            if not weighted:
+                return plain, None
+            none = np.zeros_like(slope)
+            return plain, sums(1.0 / np.sqrt(np.maximum(spread, MIN_SPREAD)), none, none)
 
         beta_lin = beta0
         for _ in range(GAUSS_NEWTON_STEPS):
-            ang = substep_sums(beta_lin, n_lags)
+            ang, ang_w = substep_sums(beta_lin, n_lags)
             angsum = {k: v.sum() for k, v in ang.items()}
             beta_new = angle_solve(angsum, gauss_newton_iv)[0]
             if abs(beta_new - beta_lin) <= GAUSS_NEWTON_TOLERANCE * abs(beta_lin):
                 break  # (the sums linearized at beta_lin hold to second order in the difference)
             beta_lin = beta_new
-        _, g0_0, g1_0, _ = angle_solve(angsum, False)
+        angsum_w = None if ang_w is None else {k: v.sum() for k, v in ang_w.items()}
+        _, g0_0, g1_0, _ = angle_solve(angsum_w or angsum, False, beta=angle_solve(angsum, False)[0])
     ang_noise_z = -g1_0 / (g0_0 / math.sqrt(max(angsum["n1"], 1.0))) if g0_0 > 0 else 0.0
     if noise_correction == "auto":
         noise_on = bool(not exact or ang_noise_z > _NOISE_Z)
     else:
         noise_on = noise_correction == "on"
     if noise_on and exact:
-        ang = substep_sums(beta_lin, ANGLE_LAGS) if substeps > 1 else angle_sums(*angle_args, engine=engine,
-                                                                                  n_lags=ANGLE_LAGS)
+        if substeps > 1:
+            ang, ang_w = substep_sums(beta_lin, ANGLE_LAGS)
+            angsum_w = None if ang_w is None else {k: v.sum() for k, v in ang_w.items()}
+        else:
+            ang = angle_sums(*angle_args, engine=engine, n_lags=ANGLE_LAGS)
         angsum = {k: v.sum() for k, v in ang.items()}
     diag["noise_correction"] = noise_on
     diag["noise_detection_z"] = float(ang_noise_z)
     blur = blur_coefficient(exposure or 0.0)
 
-    def derive(lkk, v0_, angs):
+    def derive(lkk, v0_, angs, angs_w):
         kappa = float(np.exp(lkk[0]))
         kappa_perp = float(np.exp(lkk[-1]))
         beta, g0, g1, g_lags = angle_solve(angs, noise_on)
+        if angs_w is not None:  # the noise from the weighted residuals of the same beta
+            _, g0, g1, g_lags = angle_solve(angs_w, noise_on, beta=beta)
+            angs = angs_w       # (whose interval terms nmu, mm are zero: the spread replaces them)
         # with measurement noise: the long-run variance g0 + 2 (g1 + ... + g_K), 2 D_r dt for any
         # stationary tracking error correlated over up to K = ANGLE_LAGS frames (white noise, motion blur,
         # the lag of H.264's inter-frame prediction); without: the variance
@@ -388,8 +421,9 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
                 "D_r": d_r, "Pi": pi, "D": d_r / kappa, "sigma_theta": math.sqrt(sigma_th2),
                 "two_dr_dt_raw": two_dr_dt, "lag1_covariance": g1, "exposure": exposure_est}
 
-    est = derive(np.atleast_1d(lk), v0, angsum)
-    jk = [derive(np.atleast_1d(lkb), v0b, {k: angsum[k] - ang[k][b] for k in angsum})
+    est = derive(np.atleast_1d(lk), v0, angsum, angsum_w)
+    jk = [derive(np.atleast_1d(lkb), v0b, {k: angsum[k] - ang[k][b] for k in angsum},
+                 None if ang_w is None else {k: angsum_w[k] - ang_w[k][b] for k in angsum_w})
           for b, (lkb, v0b) in enumerate(jk_pos)]
     nb = len(jk)
     keys = ["kappa", "kappa_perp_factor", "v0", "beta", "D_r", "Pi", "D", "sigma_theta", "exposure", "lag1_covariance"]
