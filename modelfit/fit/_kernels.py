@@ -435,7 +435,8 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
         node, whose spring then turns it back): a weight, not a variance. On bench_fit_video's
         rotation it ranges over a factor 15 between nodes and frames and follows the simulated
         variance within a factor ~1.5 (about twice it); weighting the residuals by ``1 / spread``
-        cut the scatter of D there from 5 % to 2 % (``tests/test_fit_camera.py``).
+        cuts the scatter of the direct D over exact records of that rotation from 2.3 % to 0.7 %
+        (both in ``tests/test_fit_camera.py``).
 
     Examples
     --------
