@@ -642,13 +642,11 @@ def angle_solve(s, noise_on, beta=None):
     lags the block sums hold (1 to :data:`ANGLE_LAGS`) of the angular regression (the residuals of
     ``beta`` when it is given)."""
     n = s["n"]
-    if beta is not None:
-        pass
-    elif noise_on and s["zx"] > 0:
+    if beta is None and noise_on and s["zx"] > 0:
         # noisy angles: the regressor depends on theta(t), whose noise is also in the increment;
         # instrumental variable = the previous frame's regressor
         beta = s["zy"] / s["zx"]
-    else:
+    elif beta is None:
         beta = s["xy"] / s["xx"] if s["xx"] > 0 else 0.0
     g0 = (s["yy"] - 2 * beta * s["xy"] + beta ** 2 * s["xx"]) / max(n, 1.0)
     lags = [(s[f"yy{k}"] - beta * s[f"xy{k}"] + beta ** 2 * s[f"xx{k}"]) / max(s[f"n{k}"], 1.0)

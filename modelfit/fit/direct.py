@@ -337,7 +337,7 @@ def estimate_direct(positions: np.ndarray, theta: np.ndarray, *, dt: float, netw
         # the noise is estimated from the residuals weighted by the predicted spread of each one's own
         # noise over the frame (which then replaces the first-order interval correction nmu, mm): far
         # above threshold that spread ranges over an order of magnitude, and the plain variance is
-        # dominated by the most spread increments (D's scatter 5 % -> 2 % on exact records). 1/l_a
+        # dominated by the most spread increments (the direct D's scatter over exact records 2.3 % -> 0.7 %). 1/l_a
         # stays the plain regression's: weighted, it gained nothing on exact records and leaned further
         # on the tracked angles' errors. Not for exposure-averaged records, whose residual is not the
         # noise of the instant propagated (measured: no gain there)

@@ -152,17 +152,17 @@ def section_fig1(res, outdir) -> Section:
                         "reproduced" if all(by_w[w]["<a_1^2> x 2N"] > 10 for w in (2, 3) if w in by_w) else "differs",
                         "the polarity condenses on the lowest, transverse mode"))
     scan_text = ""
-    if "fig1_threshold" in res:
-        threshold_text, threshold_claim = _threshold_section(res["fig1_threshold"].table, outdir)
-        claims.append(threshold_claim)
-        scan_text += threshold_text
     if "fig1_width_scan" in res:
         scan_rows, scan_claim = _width_scan(res["fig1_width_scan"].table)
         claims.append(scan_claim)
         scan_text += ("\n**Where the three observations could hold together** (`fig1_width_scan`: the same ladders, "
-                     "one Pi and D for the three widths on a grid, 2 replicas each; 'a / b' where the replicas' "
-                     "regimes differ; f3 - f2 with its standard error):\n\n"
-                     + md_table(scan_rows) + "\n")
+                      "one Pi and D for the three widths on a grid, 2 replicas each; 'a / b' where the replicas' "
+                      "regimes differ; f3 - f2 with its standard error):\n\n"
+                      + md_table(scan_rows) + "\n")
+    if "fig1_threshold" in res:
+        threshold_text, threshold_claim = _threshold_section(res["fig1_threshold"].table, outdir)
+        claims.append(threshold_claim)
+        scan_text += threshold_text
     first = table.iloc[0]
     body = ("![Fig. 1](fig1.png)\n\n" + md_table(rows) + "\n\n"
             f"The network: `Ladder(W, {int(first['length'])}, bending={first['bending']:g}, "
@@ -278,8 +278,9 @@ def _threshold_section(table, outdir):
             "growing as W^2 - 1, and everything else (the prestretch's tension, the springs' own bending, the "
             "rungs, a shear compliance in series) grows less with W. This model reaches "
             f"{best:.2f} at most (prestretch {best_at[0]:g}, ring radius {best_at[1]:g}, flexural rigidity "
-            f"{best_at[2]:g} k l_eq^3) over prestretch, ring radius and flexural rigidity {_RATIO_GRID} "
-            "(`width_ratio`). "
+            f"{best_at[2]:g} k l_eq^3) over prestretch {min(_RATIO_GRID[0]):g}-{max(_RATIO_GRID[0]):g}, ring radius "
+            f"{min(_RATIO_GRID[1]):g}-{max(_RATIO_GRID[1]):g} l_eq and flexural rigidity {min(_RATIO_GRID[2]):g}-"
+            f"{max(_RATIO_GRID[2]):g} k l_eq^3 (`width_ratio`). "
             "So within the paper's model (each node the same friction, active force and noise, linear "
             "elasticity), a width-dependent transverse stiffness cannot make a W = 4 ladder disordered next to "
             "an oscillating W = 3 one; the experiment's W = 4 needs something the model lacks (a larger noise or "
