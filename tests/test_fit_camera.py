@@ -129,23 +129,30 @@ def test_below_threshold_the_simulator_gives_a_finite_interval():
     assert result.D.interval[0] <= 0.01 <= result.D.interval[1]
 
 
+def _noise_free_fast_rotation():
+    """The noise-free rotation far above threshold (Pi = 100 omega_1^2, model units: v0 = Pi,
+    beta = kappa = 1) sampled every dt = 2.5 after 100 frames: network, modes, Pi, dt, u, theta, q."""
+    from _fitdata import network
+
+    from hexbug_tracking.lattice import normal_modes
+    from modelfit.model.simulate import simulate_ladder
+
+    net = network()
+    modes = normal_modes(net)
+    pi, dt = 100 * 0.012713, 2.5
+    traj = simulate_ladder(net, pi=pi, noise=0.0, dt=0.01, n_steps=250 * 300, save_every=250, seed=4)
+    u, theta = np.asarray(traj.u)[100:], np.asarray(traj.theta)[100:]
+    return net, modes, pi, dt, u, theta, u.reshape(len(u), -1) @ modes.vectors
+
+
 def test_the_turn_integrated_over_a_frame_predicts_the_fast_rotation():
     """Noise-free rotation far above threshold (41 degrees per frame rms): from the exact state at t
     and the true parameters, the turn integrated in 8 substeps (exponential midpoint) misses the
     simulated one by < 1 %; the held-polarity prediction (one step) by 20 %. Its derivative in beta
     is the finite difference's."""
-    from _fitdata import network
-
-    from hexbug_tracking.lattice import normal_modes
     from modelfit.fit._kernels import turn_prediction
-    from modelfit.model.simulate import simulate_ladder
 
-    net = network()
-    modes = normal_modes(net)
-    pi, dt = 100 * 0.012713, 2.5                           # model units: v0 = Pi, beta = kappa = 1
-    traj = simulate_ladder(net, pi=pi, noise=0.0, dt=0.01, n_steps=250 * 300, save_every=250, seed=4)
-    u, theta = np.asarray(traj.u)[100:], np.asarray(traj.theta)[100:]
-    q = u.reshape(len(u), -1) @ modes.vectors
+    net, modes, pi, dt, u, theta, q = _noise_free_fast_rotation()
     turn = np.angle(np.exp(1j * np.diff(theta, axis=0)))
     rms = np.sqrt(np.mean(turn ** 2))
     assert np.degrees(rms) > 30                              # the hard case: a good part of a turn per frame
@@ -166,19 +173,12 @@ def test_the_predicted_spread_of_a_frames_noise_follows_the_simulated_one():
     left out: about twice the simulated variance) ranges over a factor > 5 as the simulated one does, follows
     it (log correlation > 0.85), and weighting by it removes most of the inefficiency of the plain
     variance (mean v^2 / mean(v)^2: 1.27 -> 1.06 when measured)."""
-    from _fitdata import network
-
-    from hexbug_tracking.lattice import normal_modes
     from modelfit.fit._kernels import turn_prediction
     from modelfit.model.simulate import simulate_ladder
 
-    net = network()
-    modes = normal_modes(net)
-    pi, dt, noise, runs = 100 * 0.012713, 2.5, 1e-5, 200    # model units: v0 = Pi, beta = kappa = 1
-    traj = simulate_ladder(net, pi=pi, noise=0.0, dt=0.01, n_steps=250 * 250, save_every=250, seed=4)
-    u, theta = np.asarray(traj.u)[100:], np.asarray(traj.theta)[100:]
+    net, modes, pi, dt, u, theta, q = _noise_free_fast_rotation()
+    noise, runs = 1e-5, 200
     pick = np.arange(0, 150, 15)
-    q = u.reshape(len(u), -1) @ modes.vectors
     _, _, spread = turn_prediction(q[pick], theta[pick], modes.vectors, modes.omega2, pi, 1.0, dt, 16)
     simulated = []
     for s in pick:
@@ -205,6 +205,7 @@ def test_weighting_by_the_spread_makes_the_fast_rotations_noise_estimate_precise
     for seed in range(12):
         table = simulated_tracks(pi, noise, frames=1500, save_every=250, seed=seed, burn_frames=20)
         fit_w, fit_p = fit_direct(table), fit_direct(table, exposure=0.5)
+        assert fit_w.diagnostics["angle_substeps"] > 4            # the hard case: the turn integrated
         assert fit_w.diagnostics["angle_noise_weighted"] and not fit_p.diagnostics["angle_noise_weighted"]
         assert fit_w.Pi.value == pytest.approx(fit_p.Pi.value, rel=1e-12)   # 1/l_a: the plain regression
         weighted.append(fit_w.D.value)

@@ -457,8 +457,8 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
     own = np.einsum("k,iak,ibk->iab", gain, phi.reshape(n, 2, -1), phi.reshape(n, 2, -1))
 
     def turn(th, dth, qq, dq, gain_, one_a):
-        """The held-polarity displacement and turn from (qq, th), their beta-derivatives and the
-        displacement along the polarity."""
+        """The held-polarity displacement and turn from (qq, th), their beta-derivatives and the turn's
+        derivative in the node's own polarity over beta (``lambda h / beta`` of a full step)."""
         cs, sn = np.cos(th), np.sin(th)
         p = np.stack([cs, sn], axis=-1).reshape(t_len, 2 * n) @ phi
         dp = np.stack([-sn * dth, cs * dth], axis=-1).reshape(t_len, 2 * n) @ phi
@@ -467,7 +467,8 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
         ddu = (dstep @ phi.T).reshape(t_len, n, 2)
         x = cs * du[..., 1] - sn * du[..., 0]
         dx = cs * ddu[..., 1] - sn * ddu[..., 0] - dth * (sn * du[..., 1] + cs * du[..., 0])
-        return step, dstep, x, dx, cs * du[..., 0] + sn * du[..., 1]
+        response = own[:, 0, 0] * sn * sn - 2 * own[:, 0, 1] * sn * cs + own[:, 1, 1] * cs * cs
+        return step, dstep, x, dx, response - (cs * du[..., 0] + sn * du[..., 1])
 
     th, dth = theta.copy(), np.zeros_like(theta)
     qq, dq = q.copy(), np.zeros_like(q)
@@ -476,10 +477,8 @@ def turn_prediction(q, theta, phi, lam, v0, beta, dt, substeps):
         # exponential midpoint: the polarities of the half step drive the whole step
         _, _, x, dx, _ = turn(th, dth, qq, dq, gain_half, 1.0 - a_half)
         th_mid, dth_mid = th + beta * x, dth + x + beta * dx
-        step, dstep, x, dx, along = turn(th_mid, dth_mid, qq, dq, gain, 1.0 - a)
-        cs, sn = np.cos(th_mid), np.sin(th_mid)
-        response = own[:, 0, 0] * sn * sn - 2 * own[:, 0, 1] * sn * cs + own[:, 1, 1] * cs * cs
-        growth = 2 * beta * (response - along)                 # 2 lambda h
+        step, dstep, x, dx, own_slope = turn(th_mid, dth_mid, qq, dq, gain, 1.0 - a)
+        growth = 2 * beta * own_slope                          # 2 lambda h
         small = np.abs(growth) < 1e-6
         kept = np.where(small, 1.0 + growth / 2, np.expm1(growth) / np.where(small, 1.0, growth))
         variance = variance * np.exp(growth) + h * kept
