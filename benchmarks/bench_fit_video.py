@@ -52,6 +52,10 @@ __all__ = ["main", "REGIMES", "EXPOSURES", "scene_of"]
 
 #: Exposures (fractions of the frame interval) of the camera.
 EXPOSURES = (0.0, 0.5, 1.0)
+#: Nodes of the W = 2, L = 12 ladder every scene films.
+NODES = 24
+#: Median of |x| for a standard normal x: a median |error| is this times the standard error.
+MEDIAN_ABS_NORMAL = 0.6744897501960817
 #: Dynamics and filming of each regime (the rest of the scene is shared).
 REGIMES = {
     "nica": {"dynamics": {"Pi_over_omega1_sq": 4.17, "D": 1e-2},
@@ -119,8 +123,24 @@ def one_seed(job) -> list[dict]:
                 est = getattr(result, q)
                 row[q] = est.value if est else np.nan
                 row[f"{q}_lo"], row[f"{q}_hi"] = est.interval
-            rows.append(row)
+            rows.append({**row, **_noise_floor(result)})
     return rows
+
+
+def _noise_floor(result) -> dict:
+    """The fit's angular noise, its ratio to a frame's diffusion, and the precision bound of D its
+    noise model sets (:func:`modelfit.fit.noise.noise_precision_bound`: for the covariance estimator
+    the tracking error's autocovariances free up to the lag its long-run variance allows for; 1 for
+    the variance, which assumes no noise)."""
+    from modelfit.fit._kernels import ANGLE_LAGS
+    from modelfit.fit.noise import noise_precision_bound
+
+    noise, d_r = result.direct.noise, result.direct.physical["D_r"].value
+    sigma = noise.sigma_theta if noise is not None and np.isfinite(noise.sigma_theta) else 0.0
+    ratio = sigma ** 2 / (d_r * result.direct.diagnostics["dt"])
+    covariance = noise is not None and noise.estimator == "covariance"
+    bound = noise_precision_bound(ratio, noise.exposure, error_lags=ANGLE_LAGS - 1) if covariance else 1.0
+    return {"sigma_theta_deg": float(np.degrees(sigma)), "noise_ratio": ratio, "D_bound": bound}
 
 
 def clopper_pearson(k: int, n: int, level: float = 0.95) -> tuple[float, float]:
@@ -149,12 +169,16 @@ def summarize(rows: pd.DataFrame) -> pd.DataFrame:
             rec[f"coverage_{q}"] = hits / len(g)
             rec[f"coverage_{q}_band"] = f"[{lo:.2f}, {hi:.2f}]"
             rec[f"coverage_{q}_consistent"] = bool(lo <= 0.95 <= hi)
+        # the least median |error| of D any estimator of these increments can have: the exact records'
+        # (the variance of (frames - 1) x nodes Gaussian increments) times the camera's noise bound
+        increments = (g["frames"] - 1) * NODES
+        rec["median_abs_err_D_floor"] = float(np.nanmedian(MEDIAN_ABS_NORMAL * np.sqrt(2 / increments) * g["D_bound"]))
         out.append(rec)
     table = pd.DataFrame(out)
-    for q in ("Pi", "D"):  # error relative to what the same seeds give from their exact truth
+    for col, q in (("Pi", "Pi"), ("D", "D"), ("D_floor", "D")):  # relative to the same seeds' exact truth
         ref = table[table.fit == "truth"].set_index(["regime", "exposure"])[f"median_abs_err_{q}"]
-        table[f"err_{q}_vs_truth"] = [v / ref.get((r, e), np.nan) for v, r, e in
-                                      zip(table[f"median_abs_err_{q}"], table.regime, table.exposure)]
+        table[f"err_{col}_vs_truth"] = [v / ref.get((r, e), np.nan) for v, r, e in
+                                        zip(table[f"median_abs_err_{col}"], table.regime, table.exposure)]
     return table
 
 

@@ -15,6 +15,9 @@ Side by side, in one run on the same file:
   and of one run right before each timed tracker run, so both see the same machine load);
 - ``hexbug``: :func:`hexbug_tracking.track.track_video`, decoding included, frames per second
   (``fps_steady`` leaves out the one-off first-frame ring search), position and polarity RMSE;
+- ``decode_long``, ``hexbug_long``: the same two on a recording of :data:`LONG_FRAMES` frames (the
+  bench's frames played forwards and backwards in turn), where the one-off costs weigh what they do
+  on a lab's recording of minutes;
 - ``trackpy``: what a user would write around trackpy, reasonably tuned (:func:`trackpy_run`):
   each grey frame convolved with a ring template (ring radii known), ``trackpy.locate`` on the
   response (diameter 11 px, minmass from frame 0), ``trackpy.link`` (memory 3), tracks assigned to
@@ -51,17 +54,31 @@ from hexbug_tracking.io.video import DECODE_THREADS
 HERE = Path(__file__).resolve().parent
 #: Timings are the best of this many runs (the machine is shared; the best is the least disturbed).
 REPEATS = 3
+#: Frames of the long recording (``hexbug_long``): 100 s at 30 frames per second.
+LONG_FRAMES = 3000
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 
-def _video(n_frames, tmp):
+def _video(n_frames, tmp, long_frames=None):
+    """The bench's recording (path, codec, true positions, true angles) and, with ``long_frames``, a
+    second one that long: the same frames played forwards and backwards in turn (the motion stays
+    continuous; a lab's recording of minutes, which the one-off costs weigh less on), and its truth."""
     from _scenes import ladder_video, write_h264
+
+    from modelfit.scenes import h264
 
     eff = [{"type": "gaussian_blur", "sigma_px": 1.0}, {"type": "illumination_gradient", "strength": 0.3},
            {"type": "sensor_noise", "sigma": 3.0}]
     frames, pos, theta, vis = ladder_video(n_frames=n_frames, width=2, length=12, resolution=(1920, 1080),
                                            px_per_cm=15.0, rotation_deg=5.0, effects=eff, seed=1, amplitude_px=8.0)
-    return write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264", pos, theta
+    short = (write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264", pos, theta)
+    if long_frames is None:
+        return short
+    there_and_back = np.r_[np.arange(n_frames), np.arange(n_frames - 2, 0, -1)]
+    order = np.resize(there_and_back, long_frames)
+    path = h264.write_h264((frames[k] for k in order), Path(tmp) / "bench_long.mp4", size=frames.shape[2:0:-1],
+                           fps=30.0, crf=18)
+    return short, (path, "h264", pos[order], theta[order])
 
 
 def _errors(x, y, th, pos, theta, axial=False):
@@ -281,38 +298,46 @@ def main(quick: bool = False, outdir=None) -> dict:
 
     outdir = Path(outdir) if outdir is not None else HERE / "results"
     outdir.mkdir(parents=True, exist_ok=True)
-    n_frames = 20 if quick else 300
+    n_frames, n_long = (20, 60) if quick else (300, LONG_FRAMES)
     with tempfile.TemporaryDirectory() as tmp:
-        path, codec, pos, theta = _video(n_frames, tmp)
+        (path, codec, pos, theta), long = _video(n_frames, tmp, n_long)
         rows = []
-        fps_dec, n, cpu_dec = decode_fps(path)
-        t_all, t_init, x, y, th, fps_dec_inter, cpu_hexbug = hexbug_run(path, n)
-        fps_dec = max(fps_dec, fps_dec_inter)
-        def decode_row(name, fps, cpu):  # a decoding-only pipeline: no accuracy columns
+
+        def decode_row(name, fps, cpu, n):  # a decoding-only pipeline: no accuracy columns
             return {"pipeline": name, "codec": codec, "frames": n, "fps": fps, "fps_steady": fps, "rmse_px": np.nan,
                     "theta_rmse_deg": np.nan, "theta_axial_rmse_deg": np.nan, "found": np.nan,
                     "cpu_ms_per_frame": cpu, "load_avg_1min": os.getloadavg()[0]}
 
-        rows.append(decode_row("decode", fps_dec, cpu_dec))
-        print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
+        def decode_and_track(path_, pos_, theta_, suffix):
+            """The decode-only row and the tracker's row of one file, side by side."""
+            fps_dec, n, cpu_dec = decode_fps(path_)
+            t_all, t_init, x, y, th, fps_dec_inter, cpu_hexbug = hexbug_run(path_, n)
+            fps_dec = max(fps_dec, fps_dec_inter)
+            rows.append(decode_row("decode" + suffix, fps_dec, cpu_dec, n))
+            print(f"decode ({codec}, {n} frames 1920x1080): {fps_dec:.1f} frames/s", flush=True)
+            rmse, th_rmse, found = _errors(x, y, th, pos_, theta_)
+            th_ax = _errors(x, y, th, pos_, theta_, axial=True)[1]
+            steady = (n - 1) / max(t_all - t_init, 1e-9)
+            rows.append({"pipeline": "hexbug" + suffix, "codec": codec, "frames": n, "fps": n / t_all,
+                         "fps_steady": steady, "rmse_px": rmse, "theta_rmse_deg": th_rmse,
+                         "theta_axial_rmse_deg": th_ax, "found": found, "cpu_ms_per_frame": cpu_hexbug,
+                         "load_avg_1min": os.getloadavg()[0]})
+            print(f"hexbug track ({n} frames): {n / t_all:.1f} frames/s overall ({n / t_all / fps_dec:.2f} x decode), "
+                  f"{steady:.1f} steady; rmse {rmse:.4f} px, theta {th_rmse:.3f} deg", flush=True)
+            return n
+
+        n = decode_and_track(path, pos, theta, "")
         # the tracker's reader asks FFmpeg for more threads than OpenCV's default: decoding alone with
         # that setting, for an honest second ratio
         fps_dec_t, _, cpu_dec_t = decode_fps(path, threads=DECODE_THREADS)
-        rows.append(decode_row(f"decode_{DECODE_THREADS}_threads", fps_dec_t, cpu_dec_t))
+        rows.append(decode_row(f"decode_{DECODE_THREADS}_threads", fps_dec_t, cpu_dec_t, n))
         print(f"decode with the tracker's {DECODE_THREADS} FFmpeg threads: {fps_dec_t:.1f} frames/s", flush=True)
         # the floor under the tracker: PyAV decoding to planes alone, threaded as its reader does and on one thread
         for name, threads in (("decode_pyav", DECODE_THREADS), ("decode_pyav_1_thread", 1)):
             fps_av, cpu_av = pyav_decode_fps(path, threads)
-            rows.append(decode_row(name, fps_av, cpu_av))
+            rows.append(decode_row(name, fps_av, cpu_av, n))
             print(f"{name}: {fps_av:.1f} frames/s, {cpu_av:.2f} ms CPU per frame", flush=True)
-        rmse, th_rmse, found = _errors(x, y, th, pos, theta)
-        th_ax = _errors(x, y, th, pos, theta, axial=True)[1]
-        steady = (n - 1) / max(t_all - t_init, 1e-9)
-        rows.append({"pipeline": "hexbug", "codec": codec, "frames": n, "fps": n / t_all, "fps_steady": steady,
-                     "rmse_px": rmse, "theta_rmse_deg": th_rmse, "theta_axial_rmse_deg": th_ax, "found": found,
-                     "cpu_ms_per_frame": cpu_hexbug, "load_avg_1min": os.getloadavg()[0]})
-        print(f"hexbug track: {n / t_all:.1f} frames/s overall, {steady:.1f} steady ({steady / fps_dec:.2f} x decode); "
-              f"rmse {rmse:.4f} px, theta {th_rmse:.3f} deg", flush=True)
+        decode_and_track(long[0], long[2], long[3], "_long")
         from hexbug_tracking.detect.first_frame import find_rings
 
         with _nullcap(path) as frame0:

@@ -385,6 +385,80 @@ def _tracked_scene(regime, exposure, seed, frames):
         return tracks, read_tracks(paths["truth"])
 
 
+def _increment_covariances(n, d_dt, sigma2, exposure, error_lags):
+    """Covariance (n, n) of n angle increments of a diffusing angle filmed with blur and white noise
+    (the module docstring of modelfit.fit.noise), and its derivatives in D_r dt and in the error's
+    autocovariances c_0 .. c_K (the increments are the differences of n + 1 errors)."""
+    r = exposure / 6.0
+    dd = 2 * (1 - 2 * r) * np.eye(n) + 2 * r * (np.eye(n, k=1) + np.eye(n, k=-1))
+    diff = np.eye(n, n + 1, k=1) - np.eye(n, n + 1)
+    lag = [np.eye(n + 1)] + [np.eye(n + 1, k=k) + np.eye(n + 1, k=-k) for k in range(1, error_lags + 1)]
+    return d_dt * dd + sigma2 * diff @ diff.T, [dd] + [diff @ e @ diff.T for e in lag]
+
+
+@pytest.mark.parametrize("noise_ratio, exposure, error_lags", [(0.3, 0.0, 0), (2.6, 0.0, 0), (2.6, 0.5, 0),
+                                                               (10.0, 1.0, 0), (0.0, 0.0, 3), (0.01, 0.5, 3)])
+def test_the_noise_bound_is_the_fisher_information_of_the_increments(noise_ratio, exposure, error_lags):
+    """The Whittle bound against the exact Gaussian Fisher matrix of 800 increments (dense covariance,
+    the error's variance and autocovariances to ``error_lags`` free, or the noise known), the plain
+    reference; and the closed form sqrt(3 + 2 K) of the long-run variance without noise."""
+    from modelfit.fit.noise import noise_precision_bound
+
+    n, d_dt = 800, 1.0
+    cov, derivatives = _increment_covariances(n, d_dt, noise_ratio * d_dt, exposure, error_lags)
+    scores = [np.linalg.solve(cov, d) for d in derivatives]
+    fisher = 0.5 * np.array([[np.sum(a * b.T) for b in scores] for a in scores])
+    exact = n / (2 * d_dt ** 2)  # the exact records' information: the variance of n independent increments
+    unknown = np.sqrt(exact * np.linalg.inv(fisher)[0, 0])
+    assert noise_precision_bound(noise_ratio, exposure, error_lags=error_lags) == pytest.approx(unknown, rel=5e-3)
+    if error_lags == 0:
+        known = np.sqrt(exact / fisher[0, 0])
+        assert noise_precision_bound(noise_ratio, exposure, sigma_known=True) == pytest.approx(known, rel=5e-3)
+        assert unknown > known > 1.05
+    else:
+        assert unknown > 2.9  # issue 13's goal, 1.2x the exact records' error, is out of reach
+    if noise_ratio == 0 and exposure == 0:
+        assert unknown == pytest.approx(np.sqrt(3 + 2 * error_lags), rel=5e-3)
+
+
+def test_a_maximum_likelihood_estimate_reaches_the_noise_bound():
+    """Over 300 seeds of 2000 increments (diffusion, blur 0.5, white noise of 2.6 frames' diffusion),
+    the Whittle maximum-likelihood D with the noise free scatters as the bound says, and more than
+    1.2x the exact records' variance estimate of the same seeds: the bound is reached, not only a
+    floor."""
+    from scipy.optimize import minimize
+
+    from modelfit.fit.noise import noise_precision_bound
+
+    rng = np.random.default_rng(3)
+    n, d_dt, ratio, exposure = 2000, 1.0, 2.6, 0.5
+    r = exposure / 6.0
+    w = 2 * np.pi * np.arange(1, n // 2) / n
+    exact_d, camera_d = [], []
+    for _ in range(300):
+        # the angle on a fine clock, averaged over the central half of each frame interval, plus noise
+        sub = 20
+        fine = np.cumsum(rng.normal(0, np.sqrt(2 * d_dt / sub), (n + 2) * sub))
+        instants = fine[sub // 2::sub][:n + 1]
+        k0 = sub // 2 - int(exposure * sub) // 2
+        frames = fine[:(n + 1) * sub].reshape(n + 1, sub)[:, k0:k0 + int(exposure * sub)].mean(axis=1)
+        frames = frames + rng.normal(0, np.sqrt(ratio * d_dt), n + 1)
+        exact_d.append(np.mean(np.diff(instants) ** 2) / 2)
+        periodogram = np.abs(np.fft.fft(np.diff(frames))[1:n // 2]) ** 2 / n
+
+        def whittle(p):
+            s = 2 * np.exp(p[0]) * (1 - 2 * r + 2 * r * np.cos(w)) + 2 * np.exp(p[1]) * (1 - np.cos(w))
+            return np.sum(np.log(s) + periodogram / s)
+
+        camera_d.append(np.exp(minimize(whittle, [0.0, np.log(ratio)], method="Nelder-Mead").x[0]))
+    exact_sd, camera_sd = np.std(exact_d), np.std(camera_d)
+    assert exact_sd == pytest.approx(np.sqrt(2 / n), rel=0.15)
+    assert abs(np.mean(camera_d) - d_dt) < 3 * camera_sd / np.sqrt(300)
+    bound = noise_precision_bound(ratio, exposure)
+    assert camera_sd / exact_sd == pytest.approx(bound, rel=0.15)
+    assert camera_sd / exact_sd > 1.2
+
+
 def test_the_codecs_lag_of_tracked_angles_does_not_bias_d():
     """H.264's inter-frame prediction makes tracked angles lag the truth and their errors correlate over
     several frames (bench_fit_video's camera scene, exposure 0): the increments shrink by ~5 %, which a

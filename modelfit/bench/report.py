@@ -314,7 +314,9 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
     dec = speed.loc[speed.pipeline == "decode", "fps"]
     dec = float(dec.iloc[0]) if len(dec) else np.nan
     sp = speed.copy()
-    sp["fps / decode fps"] = sp.fps_steady / dec
+    # each pipeline against OpenCV's decoding of the same file (the long recording's has its own row)
+    base = {n: float(g.fps.iloc[0]) for n, g in speed[speed.pipeline.isin(["decode", "decode_long"])].groupby("frames")}
+    sp["fps / decode fps"] = sp.fps_steady / sp.frames.map(base)
     kn = knob[["knob", "value", "ms_per_frame", "rmse_px", "theta_rmse_deg", "found"]].copy()
     kn.insert(3, "frames/s", 1e3 / knob.ms_per_frame)
     kn.insert(4, "tracking fps / decode fps", 1e3 / knob.ms_per_frame / dec)
@@ -331,6 +333,10 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
                 pipes.loc["hexbug", "cpu_ms_per_frame"] / pipes.loc["decode", "cpu_ms_per_frame"])
         head["tracker pipeline: position RMSE (px)"] = float(pipes.loc["hexbug", "rmse_px"])
         head["tracker pipeline: polarity RMSE (deg)"] = float(pipes.loc["hexbug", "theta_rmse_deg"])
+    if "hexbug_long" in pipes.index:
+        n_long = int(pipes.loc["hexbug_long", "frames"])
+        head[f"tracker pipeline on {n_long} frames (first-frame search included): fps / decode-only fps"] = float(
+            pipes.loc["hexbug_long", "fps"] / pipes.loc["decode_long", "fps"])
     if "trackpy" in pipes.index:
         head["trackpy pipeline: fps / decode-only fps"] = float(pipes.loc["trackpy", "fps"] / dec)
         head["trackpy pipeline: position RMSE (px)"] = float(pipes.loc["trackpy", "rmse_px"])
@@ -348,7 +354,10 @@ def _track_section(d: Path, figdir: Path, stamp: str, quick: bool):
             "tracking of frames already decoded, so their ratio is tracking-only speed over decoding speed). "
             "`decode` uses OpenCV's default FFmpeg threads (one per core), the issue's baseline; the tracker's "
             "reader asks for two more, and `decode_<n>_threads` is decoding alone with that setting. `fps` "
-            "includes opening the file and the first frame's ring search, `fps_steady` leaves them out. "
+            "includes opening the file and the first frame's ring search, `fps_steady` leaves them out; "
+            "`decode_long` and `hexbug_long` are the same on a recording ten times as long (the bench's "
+            "frames forwards and backwards in turn), where those one-off costs weigh what they do on a "
+            "lab's recording of minutes. "
             "`decode_pyav` is PyAV decoding to planes alone, threaded as the tracker's reader does "
             "(`decode_pyav_1_thread`: one thread, the least CPU per frame), the floor under the tracker; "
             "`cpu_ms_per_frame` is the process's CPU time (all threads) per frame: with both cores busy in "

@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["NoiseModel", "blur_coefficient", "fast_mode_noise"]
+__all__ = ["NoiseModel", "blur_coefficient", "fast_mode_noise", "noise_precision_bound"]
 
 #: The fastest this fraction of the modes gives the position-noise estimate.
 FAST_MODE_FRACTION = 0.25
@@ -97,6 +97,75 @@ def blur_coefficient(exposure: float) -> float:
     (0.16666666666666666, 0.0)
     """
     return float(exposure) / 6.0
+
+
+def noise_precision_bound(noise_ratio: float, exposure: float = 0.0, *, error_lags: int = 0,
+                          sigma_known: bool = False) -> float:
+    """The least standard error of ``D_r`` from a camera's angle increments, relative to exact records.
+
+    The increments of a diffusing angle filmed with blur and white localization noise are a Gaussian
+    MA(1) series with the covariances of the module docstring; its spectral density per ``2 D_r dt``
+    is ``s(w) = (1 - 2 R + 2 R cos w) + eps (1 - cos w)``, ``eps = sigma^2 / (D_r dt)``. Whittle's
+    Fisher information per increment about ``D_r`` is ``<(ds/dD / s)^2> / 2`` over the frequencies;
+    without blur and noise it is ``1 / (2 D_r^2)``, the information of the exact records, whose
+    estimator (the variance) reaches it. The bound is the square root of their ratio: no unbiased
+    estimator from the camera's increments has a standard error below ``bound`` times what the
+    exact records allow. What is not known beforehand costs information (the efficient information
+    of ``D_r``, the rest nuisance parameters): the noise's size (the fit estimates it, or the
+    exposure, from the same increments) and, with ``error_lags`` K, the tracking error's
+    autocovariances up to lag K (a codec's correlated errors; their increments are correlated up
+    to lag K + 1, the long-run variance of the direct fit takes ``K + 1 =``
+    :data:`~modelfit.fit._kernels.ANGLE_LAGS` lags). Without noise or blur the bound is then
+    ``sqrt(3 + 2 K)``, what that long-run variance reaches: its ``2 (K + 1)`` autocovariances each
+    add the sampling noise of one more variance.
+
+    The drift of the model (the polarity's turn towards its displacement) leaves the bound of the
+    exact records unchanged to leading order (the variance of a Gaussian regression is orthogonal
+    to its mean parameters). The positions carry further information about the polarities, which
+    this bound on the angles alone leaves out.
+
+    Parameters
+    ----------
+    noise_ratio : float
+        ``eps = sigma_theta^2 / (D_r dt)``: the angular localization variance (rad^2) over the
+        diffusion of one frame interval ``dt``; >= 0.
+    exposure : float
+        Exposure as a fraction of the frame interval, 0..1.
+    error_lags : int
+        Lags of the tracking error's autocovariance that are unknown besides its variance (0: a
+        white error).
+    sigma_known : bool
+        The white noise's size known beforehand (no nuisance parameter; ``error_lags`` must be 0).
+
+    Returns
+    -------
+    float
+        >= 1; 1 for exact records (``noise_ratio`` 0 and ``sigma_known``).
+
+    Examples
+    --------
+    Without blur and with the noise known, ``(1 + 2 eps)^(3/4) / (1 + eps)^(1/2)``:
+
+    >>> round(noise_precision_bound(2.6, sigma_known=True), 4), round(6.2 ** 0.75 / 3.6 ** 0.5, 4)
+    (2.0708, 2.0708)
+    >>> round(noise_precision_bound(2.6), 2), round(noise_precision_bound(0.0, error_lags=3), 4)
+    (2.45, 3.0)
+    """
+    if not (noise_ratio >= 0 and 0 <= exposure <= 1 and error_lags >= 0 and not (sigma_known and error_lags)):
+        raise ValueError(f"need noise_ratio >= 0, 0 <= exposure <= 1 and error_lags >= 0 (0 with sigma_known), "
+                         f"got {noise_ratio}, {exposure}, {error_lags}")
+    w = np.linspace(0.0, np.pi, 4097)  # the integrand is smooth and even: Simpson is exact enough
+    weights = np.ones_like(w)
+    weights[1:-1:2], weights[2:-1:2] = 4.0, 2.0
+    weights /= weights.sum()
+    blur = blur_coefficient(exposure)
+    diffusion = 1 - 2 * blur + 2 * blur * np.cos(w)  # d s / d(D_r dt)
+    s = diffusion + noise_ratio * (1 - np.cos(w))
+    # d s / d c_k of the error's autocovariance c_k (k = 0: its variance), up to constant factors
+    nuisance = [] if sigma_known else [(1 - np.cos(w)) * np.cos(k * w) for k in range(error_lags + 1)]
+    scores = np.array([diffusion, *nuisance]) / s
+    fisher = (scores * weights) @ scores.T  # per increment, relative to the exact records' (units of D_r)
+    return float(max(1.0, math.sqrt(np.linalg.inv(fisher)[0, 0])))
 
 
 def fast_mode_noise(residual: np.ndarray, observed: np.ndarray, rates_dt: np.ndarray) -> float:
