@@ -51,6 +51,31 @@ def test_lossy_videos_decode_close(tmp_path, frames, name, codec):
     assert np.mean(np.abs(got - frames)) < 4.0
 
 
+def test_planes_skip_the_deblocking_of_unreferenced_frames_only(tmp_path):
+    """The tracker's reader (VideoFile.planes) decodes H.264 without the deblocking filter on the frames
+    no other frame is predicted from: the I- and P-frames come out bit-identical to a full decoding, so
+    nothing propagates; the B-frames that differ (the hard case: the skip did apply) differ by less
+    than a grey level."""
+    import av
+
+    from hexbug_tracking.io.video import _plane
+
+    moving = ladder_video(n_frames=40, width=2, length=4, resolution=(640, 360), amplitude_px=6.0,
+                          effects=[{"type": "sensor_noise", "sigma": 3.0}])[0]
+    path = write_h264(moving, tmp_path / "v.mp4", crf=23)
+    with av.open(str(path)) as container:
+        full = [("?IPB"[min(int(f.pict_type), 4) % 4], _plane(f.planes[0]).copy()) for f in container.decode(video=0)]
+    with VideoFile(path) as video:
+        tracked = [np.array(frame.y) for _, frame in video.planes()]
+    assert len(tracked) == len(full) == 40
+    kinds = [kind for kind, _ in full]
+    differ = {i: np.sqrt(np.mean((a.astype(float) - b) ** 2)) for i, (a, (_, b)) in enumerate(zip(tracked, full))
+              if not np.array_equal(a, b)}
+    assert differ and all(kinds[i] == "B" for i in differ), (kinds, sorted(differ))
+    assert kinds.count("I") + kinds.count("P") >= 2
+    assert max(differ.values()) < 1.0
+
+
 def test_array_source():
     src = ArraySource(np.zeros((3, 8, 9, 3), np.uint8), fps=10)
     assert len(src) == 3 and src.shape == (8, 9) and src.fps == 10

@@ -37,6 +37,13 @@ __all__ = ["FrameSource", "VideoFile", "ImageFolder", "ArraySource", "open_sourc
 IMAGE_EXTENSIONS = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp")
 #: Frame rate assumed for an image folder when none is given (frames per second).
 DEFAULT_FOLDER_FPS = 30.0
+#: FFmpeg's ``skip_loop_filter`` for the tracker's decoding (:meth:`VideoFile.planes`): "noref" skips
+#: the deblocking filter on the frames no other frame is predicted from (in H.264 with B-frames, about
+#: half of them), so the skipped smoothing reaches no other frame. It spares 11 % of the decoding's CPU
+#: (7.9 -> 7.1 ms per 1080p frame on one thread) and moves those frames' pixels by 0.2 grey levels rms;
+#: the tracker's errors on bench_track's recording are unchanged (0.01828 px and 0.1374 deg with it,
+#: 0.01828 px and 0.1373 deg without). Camera streams without B-frames decode as before.
+SKIP_LOOP_FILTER = "noref"
 #: FFmpeg decoding threads: two more than the cores (OpenCV's default is one per core), so that a
 #: core the tracker's own thread gives back finds decoding work queued (benchmarks/bench_track.py:
 #: +10 % frames per second on 2 cores, and as much for decoding alone).
@@ -260,8 +267,9 @@ class VideoFile(FrameSource):
         """Yield ``(i, PlanarFrame)`` for ``first <= i <= last``, decoded by PyAV (FFmpeg) without
         conversion to BGR; frames counted from the first one decoded, time stamps kept.
 
-        ``threads`` FFmpeg decoding threads (frame and slice threading; 1: none). A stream that is not
-        4:2:0 8-bit (yuv420p/yuvj420p) is converted to it by FFmpeg. Raises
+        ``threads`` FFmpeg decoding threads (frame and slice threading; 1: none). The frames no other
+        frame is predicted from are decoded without the deblocking filter (:data:`SKIP_LOOP_FILTER`).
+        A stream that is not 4:2:0 8-bit (yuv420p/yuvj420p) is converted to it by FFmpeg. Raises
         :class:`TruncatedVideoError` where the stream stops before its announced frame count.
         """
         import av
@@ -274,6 +282,7 @@ class VideoFile(FrameSource):
                 if threads > 1:
                     stream.thread_type = "AUTO"
                 stream.codec_context.thread_count = int(threads)
+                stream.codec_context.options = {"skip_loop_filter": SKIP_LOOP_FILTER}
                 t0 = None
                 for frame in container.decode(stream):
                     i += 1
