@@ -64,7 +64,8 @@ def test_planes_skip_the_deblocking_of_unreferenced_frames_only(tmp_path):
                           effects=[{"type": "sensor_noise", "sigma": 3.0}])[0]
     path = write_h264(moving, tmp_path / "v.mp4", crf=23)
     with av.open(str(path)) as container:
-        full = [("?IPB"[min(int(f.pict_type), 4) % 4], _plane(f.planes[0]).copy()) for f in container.decode(video=0)]
+        full = [({1: "I", 2: "P", 3: "B"}.get(int(f.pict_type), "other"), _plane(f.planes[0]).copy())
+                for f in container.decode(video=0)]
     with VideoFile(path) as video:
         tracked = [np.array(frame.y) for _, frame in video.planes()]
     assert len(tracked) == len(full) == 40
