@@ -40,9 +40,9 @@ DEFAULT_FOLDER_FPS = 30.0
 #: FFmpeg's ``skip_loop_filter`` for the tracker's decoding (:meth:`VideoFile.planes`): "noref" skips
 #: the deblocking filter on the frames no other frame is predicted from (in H.264 with B-frames, about
 #: half of them), so the skipped smoothing reaches no other frame. It spares 11 % of the decoding's CPU
-#: (7.9 -> 7.1 ms per 1080p frame on one thread) and moves those frames' pixels by 0.2 grey levels rms;
-#: the tracker's errors on bench_track's recording are unchanged (0.01828 px and 0.1374 deg with it,
-#: 0.01828 px and 0.1373 deg without). Camera streams without B-frames decode as before.
+#: (7.9 -> 7.1 ms per 1080p frame on one thread) and moves those frames' pixels by at most 0.5 grey levels rms;
+#: the tracker's errors on bench_track's recording are unchanged (0.01828 px and 0.1373 deg with it,
+#: 0.01828 px and 0.1374 deg without). Camera streams without B-frames decode as before.
 SKIP_LOOP_FILTER = "noref"
 #: FFmpeg decoding threads: two more than the cores (OpenCV's default is one per core), so that a
 #: core the tracker's own thread gives back finds decoding work queued (benchmarks/bench_track.py:
