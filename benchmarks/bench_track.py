@@ -63,21 +63,21 @@ def _video(n_frames, tmp, long_frames=None):
     """The bench's recording (path, codec, true positions, true angles) and, with ``long_frames``, a
     second one that long: the same frames played forwards and backwards in turn (the motion stays
     continuous; a lab's recording of minutes, which the one-off costs weigh less on), and its truth."""
-    from _scenes import ladder_video, write_h264
+    from _scenes import ladder_video
 
-    from modelfit.scenes import h264
+    from modelfit.scenes.h264 import write_h264
 
     eff = [{"type": "gaussian_blur", "sigma_px": 1.0}, {"type": "illumination_gradient", "strength": 0.3},
            {"type": "sensor_noise", "sigma": 3.0}]
     frames, pos, theta, vis = ladder_video(n_frames=n_frames, width=2, length=12, resolution=(1920, 1080),
                                            px_per_cm=15.0, rotation_deg=5.0, effects=eff, seed=1, amplitude_px=8.0)
-    short = (write_h264(frames, Path(tmp) / "bench.mp4", crf=18), "h264", pos, theta)
+    size = frames.shape[2:0:-1]
+    short = (write_h264(frames, Path(tmp) / "bench.mp4", size=size, fps=30.0, crf=18), "h264", pos, theta)
     if long_frames is None:
         return short
     there_and_back = np.r_[np.arange(n_frames), np.arange(n_frames - 2, 0, -1)]
     order = np.resize(there_and_back, long_frames)
-    path = h264.write_h264((frames[k] for k in order), Path(tmp) / "bench_long.mp4", size=frames.shape[2:0:-1],
-                           fps=30.0, crf=18)
+    path = write_h264((frames[k] for k in order), Path(tmp) / "bench_long.mp4", size=size, fps=30.0, crf=18)
     return short, (path, "h264", pos[order], theta[order])
 
 

@@ -389,7 +389,9 @@ def _increment_covariances(n, d_dt, sigma2, exposure, error_lags):
     """Covariance (n, n) of n angle increments of a diffusing angle filmed with blur and white noise
     (the module docstring of modelfit.fit.noise), and its derivatives in D_r dt and in the error's
     autocovariances c_0 .. c_K (the increments are the differences of n + 1 errors)."""
-    r = exposure / 6.0
+    from modelfit.fit.noise import blur_coefficient
+
+    r = blur_coefficient(exposure)
     dd = 2 * (1 - 2 * r) * np.eye(n) + 2 * r * (np.eye(n, k=1) + np.eye(n, k=-1))
     diff = np.eye(n, n + 1, k=1) - np.eye(n, n + 1)
     lag = [np.eye(n + 1)] + [np.eye(n + 1, k=k) + np.eye(n + 1, k=-k) for k in range(1, error_lags + 1)]
@@ -428,11 +430,11 @@ def test_a_maximum_likelihood_estimate_reaches_the_noise_bound():
     floor."""
     from scipy.optimize import minimize
 
-    from modelfit.fit.noise import noise_precision_bound
+    from modelfit.fit.noise import blur_coefficient, noise_precision_bound
 
     rng = np.random.default_rng(3)
     n, d_dt, ratio, exposure = 2000, 1.0, 2.6, 0.5
-    r = exposure / 6.0
+    r = blur_coefficient(exposure)
     w = 2 * np.pi * np.arange(1, n // 2) / n
     exact_d, camera_d = [], []
     for _ in range(300):
